@@ -5,12 +5,52 @@ accelerometer) unless stated.  An empty input gives ``nan``.
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
 import scipy.fft as sfft
+from numba import njit
 
-__all__ = ["rms", "std", "peak", "crest_factor", "kurtosis", "velocity_rms", "time_indicators"]
+__all__ = ["rms", "std", "peak", "crest_factor", "kurtosis", "velocity_rms", "time_indicators",
+           "central_moments"]
+
+
+@njit(cache=True, nogil=True)
+def _moments(x: np.ndarray) -> tuple[float, float, float, float, float, float, float]:  # pragma: no cover - compiled
+    n = x.size
+    s = 0.0
+    for i in range(n):
+        s += x[i]
+    mu = s / n
+    s2 = s4 = s6 = s8 = 0.0
+    pk = 0.0
+    for i in range(n):
+        d = x[i] - mu
+        d2 = d * d
+        d4 = d2 * d2
+        s2 += d2
+        s4 += d4
+        s6 += d4 * d2
+        s8 += d4 * d4
+        a = abs(d)
+        if a > pk:
+            pk = a
+    return mu, mu * mu + s2 / n, s2 / n, s4 / n, s6 / n, s8 / n, pk
+
+
+def central_moments(x: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
+    """``(mean, mean square, m2, m4, m6, m8, peak)`` of ``x`` in two compiled passes.
+
+    ``m_k = mean((x − μ)^k)`` and ``peak = max |x − μ|``; the mean square is ``μ² + m2``.
+    One call gives every moment the level, shape and TSA indicators need (numpy would make a
+    pass, and a temporary, per moment).
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    if x.size == 0:
+        nan = float("nan")
+        return nan, nan, nan, nan, nan, nan, nan
+    return _moments(x)
 
 
 @lru_cache(maxsize=8)
@@ -67,15 +107,25 @@ def velocity_rms(accel: np.ndarray, fs_hz: float, band_hz: tuple[float, float] =
     if n < 4:
         return float("nan")
     w = _hann(n)
-    X = sfft.rfft((x - x.mean()) * w)
-    f = np.arange(X.size) * fs_hz / n
-    lo, hi = band_hz
-    sel = (f >= lo) & (f <= min(hi, fs_hz / 2))
-    if not np.any(sel):
+    sel, gain = _velocity_weights(n, float(fs_hz), float(band_hz[0]), float(band_hz[1]))
+    if sel.stop <= sel.start:
         return float("nan")
-    V2 = (X[sel].real ** 2 + X[sel].imag ** 2) / (2 * np.pi * f[sel]) ** 2
-    ms = 2.0 * V2.sum() / (n * float(np.dot(w, w)))
+    X = sfft.rfft((x - x.mean()) * w)[sel]
+    ms = float(np.dot(X.real**2 + X.imag**2, gain))
     return float(np.sqrt(ms))
+
+
+@lru_cache(maxsize=8)
+def _velocity_weights(n: int, fs_hz: float, lo_hz: float, hi_hz: float) -> tuple[slice, np.ndarray]:
+    """The rfft bins in the band and each one's ``2 / ((2πf)² · n · Σw²)`` (velocity power per |A|²)."""
+    f = np.arange(n // 2 + 1) * fs_hz / n
+    idx = np.flatnonzero((f >= lo_hz) & (f <= min(hi_hz, fs_hz / 2)))
+    if idx.size == 0:
+        return slice(0, 0), np.zeros(0)
+    w = _hann(n)
+    gain = 2.0 / ((2 * np.pi * f[idx]) ** 2 * (n * float(np.dot(w, w))))
+    gain.flags.writeable = False
+    return slice(int(idx[0]), int(idx[-1]) + 1), gain
 
 
 def time_indicators(raw: np.ndarray, ac: np.ndarray) -> dict[str, float]:
@@ -84,10 +134,13 @@ def time_indicators(raw: np.ndarray, ac: np.ndarray) -> dict[str, float]:
     ``raw`` is the window as acquired (RMS and σ per paper Table 3), ``ac`` the DC-removed window
     (peak, crest factor, kurtosis).
     """
+    _, ms, m2_raw, *_ = central_moments(raw)
+    _, _, m2, m4, _, _, pk = central_moments(ac)
+    s = math.sqrt(m2)
     return {
-        "rms": rms(raw),
-        "std": std(raw),
-        "peak": peak(ac),
-        "crest_factor": crest_factor(ac),
-        "kurtosis": kurtosis(ac),
+        "rms": math.sqrt(ms),
+        "std": math.sqrt(m2_raw),
+        "peak": pk,
+        "crest_factor": pk / s if s > 0 else float("nan"),
+        "kurtosis": m4 / (m2 * m2) if m2 > 0 else float("nan"),
     }

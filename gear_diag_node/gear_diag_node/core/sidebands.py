@@ -9,6 +9,7 @@ and stays sharp when the speed drifts, which a fixed-length time window does not
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.fft as sfft
@@ -53,17 +54,14 @@ def sideband_metrics(amp: np.ndarray, mesh_order: int, n_sidebands: int = 3, n_h
     z, n = int(mesh_order), int(n_sidebands)
     out: dict[str, float] = {}
     harmonics = [h * z for h in range(1, n_harmonics + 1)]
-    used = np.zeros(n_bins, dtype=bool)
-    used[0] = True
-    used[1:3] = True
-    for m in range(z, n_bins, z):
-        used[max(0, m - n) : min(n_bins, m + n + 1)] = True
-    free = amp[~used]
+    free_idx, mesh_idx, band_idx, side_idx = _order_bins(n_bins, z, n)
+    free = amp[free_idx]
     floor = float(np.median(free)) if free.size else float("nan")
     gate = significance if min_mesh_snr is None else min_mesh_snr
+    amp_max = float(amp.max())
     for k, m in enumerate(harmonics, start=1):
         key = "ser" if k == 1 else f"ser_h{k}"
-        strong = m < n_bins and amp[m] > 1e-9 * amp.max() and not (np.isfinite(floor) and amp[m] < gate * floor)
+        strong = m < n_bins and amp[m] > 1e-9 * amp_max and not (np.isfinite(floor) and amp[m] < gate * floor)
         if m + n < n_bins and m - n > 0 and strong:
             sb = amp[m - n : m].sum() + amp[m + 1 : m + n + 1].sum()
             out[key] = float(sb / amp[m])
@@ -76,18 +74,10 @@ def sideband_metrics(amp: np.ndarray, mesh_order: int, n_sidebands: int = 3, n_h
         out["mesh_amp"] = float(amp[z])
     else:
         out["sideband_index"] = out["sideband_level_factor"] = out["mesh_amp"] = float("nan")
-    mesh_e = side_e = 0.0
-    count = 0
-    for m in range(z, n_bins, z):
-        lo, hi = max(1, m - n), min(n_bins - 1, m + n)
-        band = amp[lo : hi + 1]
-        e = float(np.sum(band * band) / 2.0)
-        me = float(amp[m] ** 2 / 2.0)
-        mesh_e += me
-        side_e += e - me
-        if np.isfinite(floor) and floor > 0:
-            sbs = np.concatenate((amp[lo:m], amp[m + 1 : hi + 1]))
-            count += int(np.sum(sbs > significance * floor))
+    a_mesh, a_band = amp[mesh_idx], amp[band_idx]
+    mesh_e = float(np.dot(a_mesh, a_mesh)) / 2.0
+    side_e = float(np.dot(a_band, a_band)) / 2.0 - mesh_e
+    count = int(np.count_nonzero(amp[side_idx] > significance * floor)) if np.isfinite(floor) and floor > 0 else 0
     out["mesh_band_energy"] = mesh_e + side_e
     out["sideband_energy_fraction"] = side_e / (mesh_e + side_e) if mesh_e + side_e > 0 else float("nan")
     out["order1_amp"] = float(amp[1]) if n_bins > 1 else float("nan")
@@ -95,6 +85,30 @@ def sideband_metrics(amp: np.ndarray, mesh_order: int, n_sidebands: int = 3, n_h
     out["mesh_snr"] = float(amp[z] / floor) if z < n_bins and floor > 0 else float("nan")
     out["sidebands_significant"] = float(count)
     return out
+
+
+@lru_cache(maxsize=32)
+def _order_bins(n_bins: int, z: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bin indices of an order spectrum with ``n_bins`` bins, mesh order ``z`` and ±``n`` sidebands.
+
+    ``(free, mesh, band, side)``: the floor's bins (neither DC, orders 1-2, mesh nor sideband),
+    every mesh harmonic, every bin of each harmonic's ±n band (order ≥ 1; a bin twice where bands
+    overlap) and the band bins without their centre.
+    """
+    used = np.zeros(n_bins, dtype=bool)
+    used[0:3] = True
+    mesh, band, side = [], [], []
+    for m in range(z, n_bins, z):
+        used[max(0, m - n) : min(n_bins, m + n + 1)] = True
+        lo, hi = max(1, m - n), min(n_bins - 1, m + n)
+        mesh.append(m)
+        band.extend(range(lo, hi + 1))
+        side.extend(o for o in range(lo, hi + 1) if o != m)
+    arrays = (np.flatnonzero(~used), np.array(mesh, dtype=np.int64), np.array(band, dtype=np.int64),
+              np.array(side, dtype=np.int64))
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
 
 
 @dataclass(frozen=True)

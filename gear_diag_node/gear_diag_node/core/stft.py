@@ -16,13 +16,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.fft as sfft
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided
 from scipy.signal import ShortTimeFFT, get_window
 
 __all__ = ["STFTConfig", "StreamingSTFT", "make_short_time_fft"]
 
-_BLOCK_FRAMES = 256  # frames per batched rfft: keeps the working set in cache
+_BLOCK_FRAMES = 128  # frames per batched rfft: keeps the working set (~0.4 MB) in L2
 
 FFTMode = Literal["onesided", "onesided2X"]
 Scaling = Literal["magnitude", "psd"]
@@ -116,25 +115,14 @@ class StreamingSTFT:
         self.f = sft.f
         self._p_min = sft.p_min
         win = np.conj(sft.win)
-        # ShortTimeFFT zero-pads to mfft and rolls each slice by -(phase_shift + m_num_mid):
-        # apply the same permutation to the window once, and gather the samples with it.
+        if np.iscomplexobj(win) and np.any(win.imag):
+            raise ValueError("StreamingSTFT needs a real window")
+        self._win_real = np.ascontiguousarray(win.real)
+        # ShortTimeFFT zero-pads each slice to mfft and rolls it by -(phase_shift + m_num_mid):
+        # _frames writes the windowed slice already rolled (two slice products, no gather).
         p_s = (sft.phase_shift + self.m_mid) % self.m_num if sft.phase_shift is not None else 0
-        perm = (np.arange(self.mfft) + p_s) % self.mfft
-        self._perm = perm
-        win_pad = np.zeros(self.mfft, dtype=win.dtype)
-        win_pad[: self.m_num] = win
-        self._win_perm = win_pad[perm]
-        self._simple = self.mfft == self.m_num and p_s == 0
-        # The roll by p_s is a phase ramp on the spectrum: exp(2j pi k p_s / mfft) (exactly +-1 for
-        # the default p_s = mfft / 2), so a real window needs no gather: rfft(frame * win, mfft) * ramp.
-        self._win_real = np.ascontiguousarray(win.real) if np.isrealobj(win) or not np.any(win.imag) else None
-        k = np.arange(self.f.size)
-        if p_s == 0:
-            self._ramp: np.ndarray | None = None
-        elif 2 * p_s == self.mfft:
-            self._ramp = np.where(k % 2 == 0, 1.0, -1.0)
-        else:
-            self._ramp = np.exp(2j * np.pi * k * p_s / self.mfft)
+        self._p_s = int(p_s)
+        self._seg = np.zeros((_BLOCK_FRAMES, self.mfft), dtype=np.float64)
         if self.cfg.fft_mode == "onesided2X":
             fac = np.sqrt(2.0) if sft.scaling == "psd" else 2.0
             scale = np.ones(self.f.size)
@@ -174,25 +162,24 @@ class StreamingSTFT:
 
     def _frames(self, buf: np.ndarray, n_frames: int) -> np.ndarray:
         """Slices 0..n_frames-1 of ``buf``, in cache-sized blocks of one batched rfft each."""
-        view = sliding_window_view(buf[: (n_frames - 1) * self.hop + self.m_num], self.m_num)[:: self.hop]
+        buf = np.ascontiguousarray(buf, dtype=np.float64)
+        assert buf.size >= (n_frames - 1) * self.hop + self.m_num
+        # frames as a read-only strided view (as_strided directly: sliding_window_view's checks
+        # cost ~10 % of a 100-frame call)
+        view = as_strided(buf, shape=(n_frames, self.m_num), strides=(self.hop * buf.itemsize, buf.itemsize),
+                          writeable=False)
         out = np.empty((n_frames, self.f.size), dtype=complex)
         block = _BLOCK_FRAMES
-        seg = np.empty((min(block, n_frames), self.mfft), dtype=np.float64)
+        seg = self._seg  # its zero-padding columns are never written
+        m, p_s, w = self.m_num, self._p_s, self._win_real
         for i in range(0, n_frames, block):
             n = min(block, n_frames - i)
-            if self._simple:
-                np.multiply(view[i : i + n], self._win_perm, out=seg[:n])
-            elif self._win_real is not None:
-                np.multiply(view[i : i + n], self._win_real, out=seg[:n, : self.m_num])
-                out[i : i + n] = sfft.rfft(seg[:n, : self.m_num], n=self.mfft, axis=-1)
-                if self._ramp is not None:
-                    out[i : i + n] *= self._ramp
-                continue
-            else:
-                padded = np.zeros((n, self.mfft), dtype=np.float64)
-                padded[:, : self.m_num] = view[i : i + n]
-                np.multiply(np.take(padded, self._perm, axis=1), self._win_perm, out=seg[:n])
-            out[i : i + n] = sfft.rfft(seg[:n], n=self.mfft, axis=-1)
+            # the windowed, zero-padded slice rolled left by p_s, written in place: its samples
+            # p_s.. first, then the zero padding (left at 0), then its samples 0..p_s-1
+            np.multiply(view[i : i + n, p_s:], w[p_s:], out=seg[:n, : m - p_s])
+            if p_s:
+                np.multiply(view[i : i + n, :p_s], w[:p_s], out=seg[:n, self.mfft - p_s :])
+            np.fft.rfft(seg[:n], n=self.mfft, axis=-1, out=out[i : i + n])
         spec = out.T
         if self._scale is not None:
             spec *= self._scale
