@@ -281,6 +281,9 @@ class Simulation:
         want_kin = bool({"omega1", "omega2", "phi1"} & set(self.channels))
         omega = np.empty(n) if want_kin else None
         phi = np.empty(n) if want_kin else None
+        # a block at constant speed (the common case): the nominal speed is the scalar v0, used
+        # as such below instead of a filled array (same sums, one pass less per channel)
+        omega_const = None
         done = 0
         while done < n:
             m = n - done
@@ -300,7 +303,10 @@ class Simulation:
             if want_kin:  # nominal speed and angle (only when a channel needs them: ~10 % of a block's time)
                 tt = self._sample_times(m)
                 if accel == 0.0:
-                    omega[done:done + m] = v0
+                    if m == n:
+                        omega_const = v0
+                    else:
+                        omega[done:done + m] = v0
                     np.multiply(tt, v0, out=phi[done:done + m])
                     phi[done:done + m] += self._pinion_angle()
                 else:
@@ -315,14 +321,18 @@ class Simulation:
         for c in self.channels:
             if c in self._kern:
                 data[c] = out[:, self._kern.index(c)].copy()
+        if omega_const is not None:
+            omega = omega_const
         if "omega1" in self.channels:
             data["omega1"] = omega + out[:, self._kern.index("theta1_dot")]
         if "omega2" in self.channels:
             data["omega2"] = omega * self.p.R1 / self.p.R2 + out[:, self._kern.index("theta2_dot")]
         if "phi1" in self.channels:
-            # fmod is np.mod for phi >= 0 (the speed is > 0) at half the cost; negatives fixed anyway
-            wrapped = np.fmod(phi, 2 * math.pi)
-            wrapped[wrapped < 0.0] += 2 * math.pi
+            # fmod is np.mod for phi >= 0 (the speed is > 0) at half the cost; negatives fixed
+            # (only possible after a negative speed: phi starts in [0, 2 pi))
+            wrapped = np.fmod(phi, 2 * math.pi, out=phi)
+            if n and wrapped.min() < 0.0:
+                wrapped[wrapped < 0.0] += 2 * math.pi
             data["phi1"] = wrapped
         for c in ("thetam", "thetam_dot", "thetam_ddot"):
             if c in self.channels:
