@@ -367,7 +367,7 @@ class GearDiagNode(Node):
         self.pub_health.publish(m)
         self.pub_fault.publish(Bool(data=r.state == "FAULT"))
         self.n_health += 1
-        if self._spectrogram is not None:
+        if self._spectrogram is not None and self.pub_image.get_subscription_count() > 0:
             img = Image()
             img.header.stamp = m.header.stamp
             img.header.frame_id = r.sensor
@@ -385,11 +385,10 @@ class GearDiagNode(Node):
         t, S = t[keep], S[:, keep]
         if t.size == 0:
             return
-        mag = np.abs(S)
         stride = int(self._p["stft_publish_stride"])
         period = c.hop / c.fs_hz
         if self.pub_stft.get_subscription_count() > 0:
-            sel = mag[:, ::stride]
+            sel = np.abs(S[:, ::stride])  # magnitudes of the published frames only
             msg = StftFrame()
             msg.header.stamp = time_msg(max(0, self._stamp_offset_ns + int(round(t[0] * 1e9))))
             msg.header.frame_id = self._monitor.sensor or "accel"
@@ -410,7 +409,7 @@ class GearDiagNode(Node):
         if self._spectrogram is None or self._spectrogram.db.shape[0] != f.size:
             n_cols = max(1, int(round(self._p["spectrogram_history_s"] / (col * period))))
             self._spectrogram = _Spectrogram(f.size, n_cols, float(self._p["spectrogram_range_db"]))
-        self._spectrogram.push(mag[:, ::col])
+        self._spectrogram.push(np.abs(S[:, ::col]))
 
     def _heartbeat(self) -> None:
         try:

@@ -435,6 +435,9 @@ class Monitor:
         c = self.cfg
         self._fs = fs
         self._W = max(1, int(round(c.window_s * fs)))
+        # the stages run on a quarter window at a time: most of their work is done before the
+        # window's last block arrives, in few enough calls that their fixed cost stays small
+        self._stage_quantum = max(1, self._W // 4)
         self._win_start = (idx // self._W) * self._W
         self._expected = idx
         self._buf = np.zeros(self._W)
@@ -449,6 +452,7 @@ class Monitor:
         self._stft = self._rs_stft = None
         self._fftr = self._rs_fft = None
         self._stage_origin = idx
+        self._clear_staged()
         if c.compute_stft:
             try:
                 self._rs_stft = StreamingResampler(fs, c.stft.fs_hz)
@@ -580,6 +584,8 @@ class Monitor:
             self._filled += take
             pos += take
             self._expected = idx + pos
+            if self._filled - self._run_from - self._staged >= self._stage_quantum:
+                self._advance_stages()
             if self._filled == self._W:
                 self._close_window()
                 out.extend(self._process_pending())
@@ -592,31 +598,76 @@ class Monitor:
             if s is not None:
                 s.reset()
         self._stage_origin = idx
+        self._clear_staged()
+
+    def _clear_staged(self) -> None:
+        """Forget the current window's stage outputs (window closed, gap, stream start)."""
+        self._staged = 0  # samples of buf[_run_from:] already through the stages
+        self._ac_parts: list[np.ndarray] = []
+        self._stft_parts: list[tuple[np.ndarray, np.ndarray]] = []
+        self._fft_recs: list[tuple[int, np.ndarray]] = []
+
+    def _advance_stages(self) -> None:
+        """Pass the window's new samples through DC removal, resampling, STFT and FFT now
+        (the feed loop calls it once a quarter window has accumulated, and the window's end).
+
+        The stages are streaming and chunk-invariant (bit for bit), so running them block by block
+        as data arrives gives the outputs one call at the window's end would, while the work is
+        spread over the window instead of landing on the block that completes it (the latency
+        of the verdict). Without a streaming DC blocker (window-mean removal) everything waits for
+        the window's end.
+        """
+        if self._dc is None:
+            return
+        lo = self._run_from + self._staged
+        if self._filled <= lo:
+            return
+        ac = self._dc.process(self._buf[lo : self._filled])
+        self._staged = self._filled - self._run_from
+        self._ac_parts.append(ac)
+        if self._stft is not None and self._rs_stft is not None:
+            p, S = self._stft.feed(self._rs_stft.process(ac))
+            if p.size:
+                self._stft_parts.append((p, S))
+        if self._fftr is not None and self._rs_fft is not None:
+            self._fft_recs.extend(self._fftr.feed(self._rs_fft.process(ac)))
 
     def _close_window(self) -> None:
         fs, W = self._fs, self._W
         assert fs is not None
-        run = self._buf[self._run_from :]
-        ac_run = self._dc.process(run) if self._dc is not None else run - run.mean()
         extra: dict[str, float] = {}
         notes: list[str] = []
         fft_amp = None
-        if self._stft is not None and self._rs_stft is not None:
-            y = self._rs_stft.process(ac_run)
-            p, S = self._stft.feed(y)
-            if p.size:
-                step = max(1, int(round(_TF_FRAME_STEP_S * self.cfg.stft.fs_hz / self.cfg.stft.hop)))
-                extra.update(_tf_indicators(S[:, ::step]))
-                if self.stft_sink is not None:
-                    t = self._stage_origin / fs + self._stft.frame_times(p)
-                    self.stft_sink(t, self._stft.f, S)
-        if self._fftr is not None and self._rs_fft is not None:
-            recs = self._fftr.feed(self._rs_fft.process(ac_run))
-            if recs:
-                fft_amp = recs[-1][1]
-                k = int(np.argmax(fft_amp[1:])) + 1
-                extra["fft_peak_hz"] = float(self._fftr.f[k])
-                extra["fft_peak"] = float(fft_amp[k])
+        if self._dc is not None:
+            self._advance_stages()
+            parts, self._ac_parts = self._ac_parts, []
+            ac_run = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            stft_parts, self._stft_parts = self._stft_parts, []
+            recs, self._fft_recs = self._fft_recs, []
+        else:  # window-mean removal: the stages run on the whole window now
+            run = self._buf[self._run_from :]
+            ac_run = run - run.mean()
+            stft_parts, recs = [], []
+            if self._stft is not None and self._rs_stft is not None:
+                p, S = self._stft.feed(self._rs_stft.process(ac_run))
+                if p.size:
+                    stft_parts.append((p, S))
+            if self._fftr is not None and self._rs_fft is not None:
+                recs = self._fftr.feed(self._rs_fft.process(ac_run))
+        self._staged = 0
+        if stft_parts and self._stft is not None:
+            p = np.concatenate([q for q, _ in stft_parts]) if len(stft_parts) > 1 else stft_parts[0][0]
+            S = np.concatenate([T for _, T in stft_parts], axis=1) if len(stft_parts) > 1 else stft_parts[0][1]
+            step = max(1, int(round(_TF_FRAME_STEP_S * self.cfg.stft.fs_hz / self.cfg.stft.hop)))
+            extra.update(_tf_indicators(S[:, ::step]))
+            if self.stft_sink is not None:
+                t = self._stage_origin / fs + self._stft.frame_times(p)
+                self.stft_sink(t, self._stft.f, S)
+        if recs and self._fftr is not None:
+            fft_amp = recs[-1][1]
+            k = int(np.argmax(fft_amp[1:])) + 1
+            extra["fft_peak_hz"] = float(self._fftr.f[k])
+            extra["fft_peak"] = float(fft_amp[k])
         valid = self._run_from == 0 and self._nonfinite == 0
         if self._run_from:
             notes.append(f"window skipped: {self._run_from} samples missing (gap or stream start)")
@@ -839,11 +890,14 @@ def _tf_indicators(S: np.ndarray) -> dict[str, float]:
     the faulty gearbox's "dispersed spectral energy"; ``tf_energy_cv``: coefficient of variation
     of the frame energies (temporal variability).
     """
-    P = S.real**2 + S.imag**2
-    E = P.sum(axis=0)
+    # one frame per contiguous row, whatever the layout of S (the STFT of a window may arrive in
+    # several parts): the sums then run in the same order, so any chunking gives the same bits
+    Z = np.ascontiguousarray(S.T)
+    P = Z.real**2 + Z.imag**2
+    E = P.sum(axis=1)
     if not np.all(E > 0):
         return {"tf_entropy": float("nan"), "tf_energy_cv": float("nan")}
     # H = −Σ p·ln p with p = P/E  ⇔  H = ln E − Σ P·ln P / E
-    plogp = np.einsum("ij,ij->j", P, np.log(np.maximum(P, 1e-300)))
-    h = (np.log(E) - plogp / E) / math.log(P.shape[0])
+    plogp = np.einsum("ij,ij->i", P, np.log(np.maximum(P, 1e-300)))
+    h = (np.log(E) - plogp / E) / math.log(P.shape[1])
     return {"tf_entropy": float(h.mean()), "tf_energy_cv": float(E.std() / E.mean())}

@@ -6,6 +6,7 @@ live in :mod:`gear_stream.codec`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,13 +43,14 @@ class ChannelBlock:
     frame_id: str = ""
 
     def __post_init__(self) -> None:
-        a = np.asarray(self.samples)
+        a = self.samples
+        if type(a) is not np.ndarray or a.dtype != np.float32:  # noqa: E721 - the exact type is the fast path
+            a = np.asarray(a).astype(np.float32, copy=False)
+            object.__setattr__(self, "samples", a)
         if a.ndim != 1:
             raise ValueError(f"ChannelBlock.samples must be 1-D, got shape {a.shape}")
-        if a.dtype != np.float32:
-            a = a.astype(np.float32)
-        object.__setattr__(self, "samples", a)
-        if not (self.sample_rate > 0 and np.isfinite(self.sample_rate)):
+        # math, not numpy: this runs for every received message (300/s per gearbox)
+        if not (self.sample_rate > 0 and math.isfinite(self.sample_rate)):
             raise ValueError(f"ChannelBlock.sample_rate must be a positive finite Hz value, got {self.sample_rate!r}")
         if self.first_sample < 0:
             raise ValueError(f"ChannelBlock.first_sample must be >= 0, got {self.first_sample}")
