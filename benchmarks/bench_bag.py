@@ -67,16 +67,18 @@ SUBSCRIBER = textwrap.dedent(
     """
     import sys, time, rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from gear_msgs.msg import SampleBlock
     from gear_stream import qos
     ns, expected = sys.argv[1], int(sys.argv[2])
+    executor = EventsExecutor if sys.argv[3] == "events" else SingleThreadedExecutor
     rclpy.init(); node = rclpy.create_node("bench_sink")
     got = {"n": 0, "t0": None, "t1": None}
     def cb(_m):
         now = time.monotonic()
         got["t0"] = got["t0"] or now; got["t1"] = now; got["n"] += 1
     subs = [node.create_subscription(SampleBlock, f"{ns}/daq/{c}", cb, qos.DAQ, raw=True) for c in ("accel", "speed", "torque")]
-    ex = SingleThreadedExecutor(); ex.add_node(node)
+    ex = executor(); ex.add_node(node)
     print("ready", flush=True)
     deadline = time.monotonic() + 120
     while got["n"] < expected and time.monotonic() < deadline:
@@ -145,9 +147,9 @@ def make_bag(path: Path, seconds: float) -> int:
     return 3 * n
 
 
-def bench_player(bag: Path, count: int, seconds: float, merge: int = 1) -> tuple[float, int]:
+def bench_player(bag: Path, count: int, seconds: float, merge: int = 1, executor: str = "events") -> tuple[float, int]:
     env = os.environ.copy()
-    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, "/gearbox", str(count)], env=env,
+    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, "/gearbox", str(count), executor], env=env,
                            stdout=subprocess.PIPE, text=True)
     assert sub.stdout.readline().strip() == "ready"
     t0 = time.monotonic()
@@ -202,8 +204,15 @@ def main() -> None:
             s, n = bench_player(bag, count, play_s)
             speeds.append(s)
             got.append(n)
-        print(f"PLAYER --rate 0 into a subscriber in another process: median {statistics.median(speeds):.1f}x real time "
-              f"(target >= 100x); received {got} of {count}")
+        print(f"PLAYER --rate 0 into a subscriber in another process (EventsExecutor, raw): median "
+              f"{statistics.median(speeds):.1f}x real time (target >= 100x); received {got} of {count}")
+        speeds, got = [], []
+        for _ in range(args.repeats):
+            s, n = bench_player(bag, count, play_s, executor="single")
+            speeds.append(s)
+            got.append(n)
+        print(f"PLAYER --rate 0 into a SingleThreadedExecutor subscriber (raw): median {statistics.median(speeds):.1f}x "
+              f"real time; received {got} of {count}")
         merge = 10
         speeds, got = [], []
         for _ in range(args.repeats):
