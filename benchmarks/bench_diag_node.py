@@ -76,7 +76,7 @@ def cpu_seconds(pid: int) -> float:
 
 def run(n_gb: int, seconds: float, bag: Path) -> tuple[float, list[float], int]:
     import rclpy
-    from gear_msgs.msg import GearHealth
+    from gear_msgs.msg import GearHealth, SampleBlock
     from rclpy.executors import SingleThreadedExecutor
 
     from gear_stream import qos
@@ -95,6 +95,15 @@ def run(n_gb: int, seconds: float, bag: Path) -> tuple[float, list[float], int]:
 
     for g in range(n_gb):
         node.create_subscription(GearHealth, f"/bench{g}/diag/health", on_health, qos.HEALTH, )
+    # delivery lag of the DAQ stream itself (feeder + DDS), to tell it apart from the node's share
+    from gear_stream.cdr import decode_sample_block
+    daq_lag: list[float] = []
+
+    def on_accel(data: bytes) -> None:
+        b = decode_sample_block(data)
+        daq_lag.append((time.time_ns() - (b.stamp_ns + round(len(b) * 1e9 / b.sample_rate))) / 1e6)
+
+    node.create_subscription(SampleBlock, f"/bench{n_gb - 1}/daq/accel", on_accel, qos.DAQ, raw=True)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     time.sleep(2.0)
@@ -124,7 +133,7 @@ def run(n_gb: int, seconds: float, bag: Path) -> tuple[float, list[float], int]:
     node.destroy_node()
     ctx.shutdown()
     per_gb = 100.0 * sum(b - a for a, b in zip(c0, c1)) / (w1 - w0) / n_gb
-    return per_gb, lat[n_lat0:], len(lat)
+    return per_gb, lat[n_lat0:], daq_lag[len(daq_lag) // 4:]
 
 
 def main() -> None:
@@ -139,7 +148,7 @@ def main() -> None:
             subprocess.run(["gear-sim", "run", "--duration", "10", "--out", str(bag), "--no-progress"], check=True,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for n in args.gearboxes:
-            cpu, lat, total = run(n, args.seconds, bag)
+            cpu, lat, daq_lag = run(n, args.seconds, bag)
             lat_sorted = sorted(lat)
             p99 = lat_sorted[min(len(lat_sorted) - 1, int(0.99 * len(lat_sorted)))] if lat else float("nan")
             med = statistics.median(lat) if lat else float("nan")
@@ -147,6 +156,11 @@ def main() -> None:
                   f"latency window end -> GearHealth: median {med:.1f} ms, p99 {p99:.1f} ms, max "
                   f"{max(lat) if lat else float('nan'):.1f} ms over {len(lat)} verdicts (target p99 <= 50 ms)",
                   flush=True)
+            if daq_lag:
+                d = sorted(daq_lag)
+                print(f"    DAQ delivery lag (feeder + DDS, last sample acquired -> block received by a third "
+                      f"process): median {statistics.median(d):.1f} ms, p99 {d[int(0.99 * (len(d) - 1))]:.1f} ms",
+                      flush=True)
 
 
 if __name__ == "__main__":

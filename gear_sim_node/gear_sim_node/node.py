@@ -57,6 +57,8 @@ JOINT_CHANNELS = ("omega2", "T_in")
 #: 2560 than at 256 samples): realtime. As fast as possible computes 1 s blocks (fewer snapshots
 #: and Python-level calls per simulated second).
 MIN_BLOCK_SAMPLES = 2560
+#: Data between two snapshots of the simulation state (the rewind points of a parameter change).
+SNAPSHOT_INTERVAL_S = 1.0
 AFAP_BLOCK_S = 0.5
 #: As fast as possible: chunks per channel published per timer tick (an executor cycle costs
 #: ~100 us: one chunk per tick halved the throughput).
@@ -122,14 +124,21 @@ class Chunk:
 
 @dataclass
 class _Block:
-    """A computed block, what of it is handed out, and the state to recompute it from."""
+    """A computed block and what of it is handed out."""
 
     first_sample: int
     blocks: dict[str, ChannelBlock]
     shafts: dict[str, np.ndarray]
-    snapshot: DaqEmulator  # the DAQ (and simulation) before the block
-    phi2: float  # output shaft angle before the block [rad]
     offset: int = 0  # samples handed out
+
+
+@dataclass
+class _Snapshot:
+    """The state to recompute the stream from: the DAQ (and simulation) before ``first_sample``."""
+
+    first_sample: int
+    daq: DaqEmulator
+    phi2: float  # output shaft angle at first_sample [rad]
 
 
 class ChunkStream:
@@ -137,9 +146,12 @@ class ChunkStream:
 
     Stamps are ``stamp0_ns + i * 1e9 / fs`` from the sample counter (set ``stamp0_ns`` before
     the first chunk is taken). :meth:`apply` changes the running simulation from the first sample
-    not yet handed out: it restores the snapshot taken at the start of the current block, replays
-    the samples already handed out and drops the rest of the lookahead, so the change neither waits
-    for the lookahead to drain nor leaves a gap (the state carries over).
+    not yet handed out: it restores the latest snapshot (taken at a block start, at least every
+    ``SNAPSHOT_INTERVAL_S`` of data), replays the samples handed out since and drops the rest of
+    the lookahead, so the change neither waits for the lookahead to drain nor leaves a gap (the
+    state carries over). A snapshot is a deep copy of the DAQ and simulation state (~0.5 ms): one
+    per second of data instead of one per block is ~0.5 % of a core less in real time, for a
+    replay of at most about a second (a few ms) when a parameter changes.
 
     Parameters
     ----------
@@ -169,6 +181,9 @@ class ChunkStream:
         self.next_sample = 0  # first sample not yet handed out
         self._phi2 = 0.0  # output shaft angle at the simulation's position [rad]
         self._pending: deque[_Block] = deque()
+        self._snaps: deque[_Snapshot] = deque()  # the latest one at or before next_sample, and later ones
+        self._snapshot_every = max(1, int(SNAPSHOT_INTERVAL_S * self.sample_rate) // self.block)
+        self._blocks_since_snap = 0
 
     @property
     def sim(self) -> Simulation:
@@ -226,10 +241,13 @@ class ChunkStream:
     def apply(self, change: Callable[[Simulation], None]) -> int:
         """Run ``change(sim)`` so that it acts from :attr:`next_sample` on; returns that sample."""
         if self._pending:
-            blk = self._pending[0]  # holds next_sample
-            self.daq, self._phi2 = blk.snapshot, blk.phi2
+            self._prune_snapshots()
+            snap = self._snaps[0]  # the latest at or before next_sample
+            assert snap.first_sample <= self.next_sample
+            self.daq, self._phi2 = snap.daq, snap.phi2
+            self._snaps.clear()  # consumed (and later ones are of the old state): the next block takes one
             self._pending.clear()
-            replay = self.next_sample - blk.first_sample
+            replay = self.next_sample - snap.first_sample
             if replay:
                 self._read(replay)
         change(self.sim)
@@ -244,6 +262,11 @@ class ChunkStream:
         memo = {id(x): x for x in shared if x is not None}
         return copy.deepcopy(self.daq, memo)
 
+    def _prune_snapshots(self) -> None:
+        """Drop the snapshots that a later one at or before next_sample makes unnecessary."""
+        while len(self._snaps) >= 2 and self._snaps[1].first_sample <= self.next_sample:
+            self._snaps.popleft()
+
     def _read(self, n: int) -> tuple[dict[str, ChannelBlock], dict[str, np.ndarray]]:
         blocks = self.daq.read(n)
         sb = self.daq.sim.last_block
@@ -256,9 +279,14 @@ class ChunkStream:
         return blocks, shafts
 
     def _compute(self, n: int) -> None:
-        snapshot, phi2, first = self._snapshot(), self._phi2, self.sim.sample_index
+        first = self.sim.sample_index
+        if not self._snaps or self._blocks_since_snap >= self._snapshot_every:
+            self._snaps.append(_Snapshot(first, self._snapshot(), self._phi2))
+            self._blocks_since_snap = 0
+            self._prune_snapshots()
+        self._blocks_since_snap += 1
         blocks, shafts = self._read(n)
-        self._pending.append(_Block(first, blocks, shafts, snapshot, phi2))
+        self._pending.append(_Block(first, blocks, shafts))
 
 
 # ---- ROS: parameters, publishers, pacing -------------------------------------------------------
