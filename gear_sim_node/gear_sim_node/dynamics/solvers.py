@@ -35,8 +35,26 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.core.compiler import Compiler
 
 DRIVE, SEPARATED, BACK = 1, 0, -1
+
+
+class _NoAliasCompiler(Compiler):
+    """numba pipeline that marks every pointer argument of the compiled function ``noalias``
+    (numba's internal ``Flags.noalias``; no decorator option exposes it). For
+    :func:`advance_fast`: LLVM may then assume the argument arrays (tables, ``out``, ``zi``) do
+    not overlap each other or the kernel's own work arrays, so the modal state is no longer
+    reloaded around every store and the loops need no run-time alias checks. Valid because the
+    only writable arguments (``out``, ``zi``) are distinct from every other argument (the caller
+    passes separate arrays; read-only arguments may overlap; a caller that passed ``out`` or ``zi``
+    overlapping another argument would get undefined results). Measured: alone no gain, together
+    with :func:`_rows` inlined (``forceinline``) +4 %."""
+
+    def __init__(self, typingctx, targetctx, library, args, return_type, flags, locals):
+        flags = flags.copy()
+        flags.noalias = True
+        super().__init__(typingctx, targetctx, library, args, return_type, flags, locals)
 
 
 @njit(cache=True)
@@ -287,12 +305,13 @@ def _rebase(Vr: np.ndarray, Wr: np.ndarray, st_old: int, st_new: int, v: np.ndar
         u[:] = Wr[st_new] @ x
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, forceinline=True)
 def _rows(Y: np.ndarray, j: int, v: np.ndarray, acc: np.ndarray) -> None:
     """``acc[c] = Y[j, c] . v`` for every output row ``c``. ``fastmath``: the sums may be
     reassociated, so they vectorise (rounding-level differences in the outputs only; the outputs
     do not feed back into the state, and the mesh deflection, which decides contact events, keeps
-    its sequential sum in the kernel). Small: LLVM inlines it into the kernel."""
+    its sequential sum in the kernel). ``forceinline`` (LLVM ``alwaysinline``; the per-instruction
+    fast-math flags survive): LLVM left it an out-of-line call with exploded array arguments."""
     for c in range(Y.shape[1]):
         a = 0.0
         for i in range(v.shape[0]):
@@ -300,7 +319,23 @@ def _rows(Y: np.ndarray, j: int, v: np.ndarray, acc: np.ndarray) -> None:
         acc[c] = a
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True, forceinline=True)
+def _rows3(Y: np.ndarray, j: int, v: np.ndarray) -> tuple[float, float, float]:
+    """:func:`_rows` for exactly 3 output rows (the DAQ channel set), returned as scalars: the
+    kernel keeps the step and segment sums in scalars instead of ``yacc``/``y``/``ys`` (no array
+    stores and reloads per sub-step; measured +7 %)."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for i in range(v.shape[0]):
+        vi = v[i]
+        a0 += Y[j, 0, i] * vi
+        a1 += Y[j, 1, i] * vi
+        a2 += Y[j, 2, i] * vi
+    return a0, a1, a2
+
+
+@njit(cache=True, pipeline_class=_NoAliasCompiler)
 def advance_fast(
     x0: np.ndarray, seg0: int, s0: float, mode0: int, n_out: int, r: int, h: float, nu: float,
     bounds: np.ndarray, seg_level: np.ndarray,
@@ -380,10 +415,32 @@ def advance_fast(
         for q in range(nsec):
             zl[q, 0, c] = zi[c, q, 0]
             zl[q, 1, c] = zi[c, q, 1]
+    # 3 sections x 3 channels (the rig's filter, the DAQ channel set): the filter state in scalars
+    # instead of zl (registers or stack slots, which no array store can touch, so they are not
+    # reloaded and stored around the step's other stores; measured +5 %)
+    f33 = nsec == 3 and ncp == 3
+    ncg = 0 if f33 else ncp  # channels for the general filter loop
+    z000 = z001 = z002 = z010 = z011 = z012 = z100 = z101 = z102 = 0.0
+    z110 = z111 = z112 = z200 = z201 = z202 = z210 = z211 = z212 = 0.0
+    if f33:
+        z000, z001, z002, z010, z011, z012 = (
+            zl[0, 0, 0], zl[0, 0, 1], zl[0, 0, 2], zl[0, 1, 0], zl[0, 1, 1], zl[0, 1, 2])
+        z100, z101, z102, z110, z111, z112 = (
+            zl[1, 0, 0], zl[1, 0, 1], zl[1, 0, 2], zl[1, 1, 0], zl[1, 1, 1], zl[1, 1, 2])
+        z200, z201, z202, z210, z211, z212 = (
+            zl[2, 0, 0], zl[2, 0, 1], zl[2, 0, 2], zl[2, 1, 0], zl[2, 1, 1], zl[2, 1, 2])
+    o3 = n_ch == 3  # output rows and their sums in scalars (y keeps the separated state's part)
+    y0 = y1 = y2 = ys0 = ys1 = ys2 = 0.0
+    y_sep = False
     kr = 0  # k % r
     for k in range(n_out * r):
-        for c in range(n_ch):
-            y[c] = 0.0
+        # with o3, y holds only the separated state's part: cleared only after it was used (a
+        # fill of a run-time length per step; measured +4 %)
+        if y_sep or not o3:
+            for c in range(n_ch):
+                y[c] = 0.0
+            y_sep = False
+        y0 = y1 = y2 = 0.0
         rem = h
         while rem > 0.0:
             t_sw = (bounds[seg + 1] - s) * inv_nu
@@ -392,6 +449,7 @@ def advance_fast(
             tau = rem if t_sw > rem else t_sw
             switch = t_sw <= rem
             if mode == 0:
+                y_sep = True
                 tau, newmode = _separated_substep(x, xn, y, tau, h, A_sep, Phi_sep, Psi_sep, C_sep, d_row,
                                                   backlash, dmc, zc, lam[0])
                 if newmode != 0:
@@ -450,7 +508,24 @@ def advance_fast(
                     _partial_step(u, lam, ilam, lr, li, ilr, ili, zm, poly, st, tau, er, ei, wr, wi, un)
                     full = False
                     to_sw = False
-                if full:
+                if o3:
+                    if full:
+                        a0, a1, a2 = _rows3(Yr, st, u)
+                    elif to_sw:
+                        a0, a1, a2 = _rows3(Ys, seg, us)
+                        a0 -= ys0
+                        a1 -= ys1
+                        a2 -= ys2
+                    else:
+                        a0, a1, a2 = _rows3(Cr, st, w)
+                    y0 += a0
+                    y1 += a1
+                    y2 += a2
+                    if not to_sw:
+                        ys0 += a0
+                        ys1 += a1
+                        ys2 += a2
+                elif full:
                     # outputs: integral over the step from the state at its start
                     _rows(Yr, st, u, yacc)
                     for c in range(n_ch):
@@ -502,6 +577,7 @@ def advance_fast(
                         us[i] = u[i]
                     for c in range(n_ch):
                         ys[c] = 0.0
+                    ys0 = ys1 = ys2 = 0.0
                     seg_ok = True
                 elif mode == -1:
                     newst = n_levels + seg_level[seg]
@@ -510,11 +586,31 @@ def advance_fast(
                         st = newst
             if rem < 1e-15 * h:
                 rem = 0.0
-        for c in range(n_ch):
-            yf[c] = y[c] * inv_h
+        if o3:
+            yf[0] = (y[0] + y0) * inv_h
+            yf[1] = (y[1] + y1) * inv_h
+            yf[2] = (y[2] + y2) * inv_h
+        else:
+            for c in range(n_ch):
+                yf[c] = y[c] * inv_h
         # anti-alias filter (as _sos_step), 3 channels at a time: their sections interleave
         # (independent dependency chains; measured 1-6 % faster than channel by channel)
-        for g in range(0, ncp, 3):
+        if f33:
+            v0, v1, v2 = yf[0], yf[1], yf[2]
+            b0, b1, b2, a1, a2 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+            v0, z000, z010 = _biquad(v0, z000, z010, b0, b1, b2, a1, a2)
+            v1, z001, z011 = _biquad(v1, z001, z011, b0, b1, b2, a1, a2)
+            v2, z002, z012 = _biquad(v2, z002, z012, b0, b1, b2, a1, a2)
+            b0, b1, b2, a1, a2 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+            v0, z100, z110 = _biquad(v0, z100, z110, b0, b1, b2, a1, a2)
+            v1, z101, z111 = _biquad(v1, z101, z111, b0, b1, b2, a1, a2)
+            v2, z102, z112 = _biquad(v2, z102, z112, b0, b1, b2, a1, a2)
+            b0, b1, b2, a1, a2 = sos[2, 0], sos[2, 1], sos[2, 2], sos[2, 4], sos[2, 5]
+            v0, z200, z210 = _biquad(v0, z200, z210, b0, b1, b2, a1, a2)
+            v1, z201, z211 = _biquad(v1, z201, z211, b0, b1, b2, a1, a2)
+            v2, z202, z212 = _biquad(v2, z202, z212, b0, b1, b2, a1, a2)
+            yf[0], yf[1], yf[2] = v0, v1, v2
+        for g in range(0, ncg, 3):
             v0, v1, v2 = yf[g], yf[g + 1], yf[g + 2]
             for q in range(nsec):
                 b0, b1, b2, a1, a2 = sos[q, 0], sos[q, 1], sos[q, 2], sos[q, 4], sos[q, 5]
@@ -528,6 +624,13 @@ def advance_fast(
         kr += 1
         if kr == r:
             kr = 0
+    if f33:
+        zl[0, 0, 0], zl[0, 0, 1], zl[0, 0, 2], zl[0, 1, 0], zl[0, 1, 1], zl[0, 1, 2] = (
+            z000, z001, z002, z010, z011, z012)
+        zl[1, 0, 0], zl[1, 0, 1], zl[1, 0, 2], zl[1, 1, 0], zl[1, 1, 1], zl[1, 1, 2] = (
+            z100, z101, z102, z110, z111, z112)
+        zl[2, 0, 0], zl[2, 0, 1], zl[2, 0, 2], zl[2, 1, 0], zl[2, 1, 1], zl[2, 1, 2] = (
+            z200, z201, z202, z210, z211, z212)
     for c in range(n_ch):
         for q in range(nsec):
             zi[c, q, 0] = zl[q, 0, c]
