@@ -27,7 +27,7 @@ TICK = os.sysconf("SC_CLK_TCK")
 FEEDER = textwrap.dedent(
     """
     import sys, time, numpy as np, rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from gear_msgs.msg import SampleBlock
     from gear_stream import qos
     from gear_stream.bag import read_blocks
@@ -44,7 +44,7 @@ FEEDER = textwrap.dedent(
     n_total = min(len(a) for a in arrays.values())
     rclpy.init(); node = rclpy.create_node("bench_feeder")
     pubs = {(g, ch): node.create_publisher(SampleBlock, f"/bench{g}/daq/{ch}", qos.DAQ) for g in range(n_gb) for ch in arrays}
-    ex = SingleThreadedExecutor(); ex.add_node(node)
+    ex = EventsExecutor(); ex.add_node(node)
     deadline = time.monotonic() + 30
     while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
@@ -77,7 +77,7 @@ def cpu_seconds(pid: int) -> float:
 def run(n_gb: int, seconds: float, bag: Path) -> tuple[float, list[float], int]:
     import rclpy
     from gear_msgs.msg import GearHealth, SampleBlock
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
 
     from gear_stream import qos
 
@@ -104,7 +104,9 @@ def run(n_gb: int, seconds: float, bag: Path) -> tuple[float, list[float], int]:
         daq_lag.append((time.time_ns() - (b.stamp_ns + round(len(b) * 1e9 / b.sample_rate))) / 1e6)
 
     node.create_subscription(SampleBlock, f"/bench{n_gb - 1}/daq/accel", on_accel, qos.DAQ, raw=True)
-    ex = SingleThreadedExecutor(context=ctx)
+    # the feeder and this watcher use rclpy's EventsExecutor, as the nodes do: a SingleThreadedExecutor
+    # rebuilds its wait set per wake-up, and its delay would count as the node's latency
+    ex = EventsExecutor(context=ctx)
     ex.add_node(node)
     time.sleep(2.0)
     feeder = subprocess.Popen([sys.executable, "-c", FEEDER, str(bag), str(n_gb), str(seconds)], env=env,

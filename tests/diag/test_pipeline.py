@@ -37,6 +37,22 @@ def test_identical_results_for_any_chunking():
             assert out == ref, f"chunk {chunk} differs"
 
 
+def test_online_learning_gives_the_same_verdicts_for_any_chunking():
+    # learning ends after window 3; the baseline is built on the next call, or before the next
+    # window when one call completes several: either way window 4 on is judged against it
+    sig = gear_signal(duration_s=4.9, am_depth=0.3, speed_wobble=0.02, **KW)  # < aux_wait_s: one block waits
+    ref = None
+    for chunk in (256, 30_000, len(sig["accel"])):
+        m = Monitor(_cfg(learn_s=3.0, learn_min_windows=3))
+        out = _dicts(run(m, blocks(sig, chunk)))
+        assert [d["baseline_source"] for d in out] == ["learning"] * 3 + ["online"]
+        assert any(e.kind == "baseline_learned" for e in m.drain_events())
+        if ref is None:
+            ref = out
+        else:
+            assert out == ref, f"chunk {chunk} differs"
+
+
 def test_results_have_the_contract_fields_and_json():
     sig = gear_signal(duration_s=3.0, **KW)
     res = run(Monitor(_cfg()), blocks(sig, 4096))

@@ -293,6 +293,7 @@ class Monitor:
         self._learner: BaselineLearner | None = None
         self._learn_span: tuple[float, float] | None = None  # data times of the learnt windows
         self._learned: Baseline | None = None
+        self._build_due: tuple | None = None  # a learnt baseline to build on the next call
         self.n_windows = 0
         if self.sensor is not None:
             self._setup_detector(self.sensor)
@@ -352,6 +353,8 @@ class Monitor:
         Never raises for bad data.
         """
         try:
+            if self._build_due is not None:
+                self._build_learned()
             return self._feed(block, channel)
         except Exception as exc:  # noqa: BLE001 - the contract is: bad data never raises
             self._event("internal_error", channel or "?", f"{type(exc).__name__}: {exc}",
@@ -362,6 +365,8 @@ class Monitor:
     def finish(self) -> list[WindowResult]:
         """End of stream: analyse the windows still waiting for auxiliary data."""
         try:
+            if self._build_due is not None:
+                self._build_learned()
             if self._fs is not None and self._filled > 0:
                 self._event("partial_window", "accel", f"last {self._filled} samples do not fill a decision window",
                             "not analysed", self._win_start, self._win_start / self._fs, "INFO")
@@ -408,24 +413,34 @@ class Monitor:
         n = learner.n_windows(r.sensor)
         span = self._learn_span
         if span is not None and span[1] - span[0] >= c.learn_s - 1e-9 and n >= c.learn_min_windows:
-            d = c.detector
-            bl = learner.build(d.groups, d.shrinkage, d.std_floor_log)
-            sb = bl.sensors[r.sensor]
-            sb.meta.update({"learned_online": True, "t_start": span[0], "t_end": span[1], "teeth":
-                            list(c.teeth) if c.teeth else None, "window_s": c.window_s,
-                            "monitored_shaft": c.monitored_shaft, "n_sidebands": c.n_sidebands})
-            self._learned = bl
+            # built on the next call (feed or finish), before any later window is judged: the
+            # build (~5 ms) stays off the path of this window's verdict
             self._learner = None
-            self._detector = Detector(d, sb, limits="guardrails")
-            self._baseline_source = "online"
-            self._baseline_note = f"baseline learned online from t={span[0]:g}..{span[1]:g} s ({n} windows)"
-            self._event("baseline_learned", "accel", self._baseline_note, "later windows are judged against it",
-                        r.first_sample + r.n_samples, span[1], "INFO")
-            r.notes.append(self._baseline_note + ": used from the next window on")
+            self._build_due = (learner, r.sensor, span, n, r.first_sample + r.n_samples)
+            r.notes.append(f"baseline learned online from t={span[0]:g}..{span[1]:g} s ({n} windows): "
+                           "used from the next window on")
         else:
             start = f"t={span[0]:g} s" if span else "the first valid window"
             r.notes.append(f"learning the baseline online: {n} windows from {start} (needs {c.learn_s:g} s and "
                            f">= {c.learn_min_windows} windows); absolute guardrails only until then")
+
+    def _build_learned(self) -> None:
+        """Build the baseline whose learning ended in the last window (see :meth:`_learn`)."""
+        learner, sensor, span, n, sample = self._build_due
+        self._build_due = None
+        c = self.cfg
+        d = c.detector
+        bl = learner.build(d.groups, d.shrinkage, d.std_floor_log)
+        sb = bl.sensors[sensor]
+        sb.meta.update({"learned_online": True, "t_start": span[0], "t_end": span[1], "teeth":
+                        list(c.teeth) if c.teeth else None, "window_s": c.window_s,
+                        "monitored_shaft": c.monitored_shaft, "n_sidebands": c.n_sidebands})
+        self._learned = bl
+        self._detector = Detector(d, sb, limits="guardrails")
+        self._baseline_source = "online"
+        self._baseline_note = f"baseline learned online from t={span[0]:g}..{span[1]:g} s ({n} windows)"
+        self._event("baseline_learned", "accel", self._baseline_note, "later windows are judged against it",
+                    sample, span[1], "INFO")
 
     def _reset_stream(self) -> None:
         """Forget the accelerometer stream (not the hysteresis, baseline or NA4 ensemble)."""
@@ -723,6 +738,8 @@ class Monitor:
         return out
 
     def _analyze(self, w: _Pending) -> WindowResult:
+        if self._build_due is not None:  # several windows in one call: build before judging the next
+            self._build_learned()
         self.n_windows += 1
         det = self._detector
         assert det is not None
