@@ -17,6 +17,8 @@ Labels: ``eccentricity`` (sideband group abnormal while the impulsive group is n
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -62,6 +64,16 @@ def _r(x: float, nd: int = 4) -> float | None:
     return None if x is None or not math.isfinite(x) else float(round(x, nd) if abs(x) >= 1e-3 else float(f"{x:.4g}"))
 
 
+@lru_cache(maxsize=256)
+def _t2_limit(k: int, n: int, pfa: float) -> float:
+    """Hotelling T² limit of a new observation against a baseline of ``n`` windows, ``k``
+    indicators, at false-alarm probability ``pfa`` (F quantile; cached: scipy's ``isf`` costs
+    ~0.1 ms and the arguments repeat every window)."""
+    if n <= k + 1:
+        return float("inf")
+    return k * (n - 1) * (n + 1) / (n * (n - k)) * float(f_dist.isf(pfa, k, n - k))
+
+
 class Detector:
     """Per-window assessment against a :class:`SensorBaseline`, against absolute limits, or both.
 
@@ -100,9 +112,7 @@ class Detector:
 
     # ---- with a baseline -------------------------------------------------------------------------
     def _threshold(self, k: int, n: int, pfa: float) -> float:
-        if n <= k + 1:
-            return float("inf")
-        return k * (n - 1) * (n + 1) / (n * (n - k)) * float(f_dist.isf(pfa, k, n - k))
+        return _t2_limit(k, n, pfa)
 
     def _group_index(self, name: str, ind: dict[str, float]) -> tuple[float, float, float, dict[str, Any]] | None:
         bl = self.baseline
