@@ -671,11 +671,14 @@ class Monitor:
                 recs = self._fftr.feed(self._rs_fft.process(ac_run))
         self._staged = 0
         if stft_parts and self._stft is not None:
-            p = np.concatenate([q for q, _ in stft_parts]) if len(stft_parts) > 1 else stft_parts[0][0]
-            S = np.concatenate([T for _, T in stft_parts], axis=1) if len(stft_parts) > 1 else stft_parts[0][1]
             step = max(1, int(round(_TF_FRAME_STEP_S * self.cfg.stft.fs_hz / self.cfg.stft.hop)))
-            extra.update(_tf_indicators(S[:, ::step]))
+            # every step-th frame of the window, part by part (no copy of the whole window's STFT)
+            p0 = int(stft_parts[0][0][0])
+            sel = [T[:, (p0 - int(q[0])) % step :: step] for q, T in stft_parts]
+            extra.update(_tf_indicators(sel[0] if len(sel) == 1 else np.concatenate(sel, axis=1)))
             if self.stft_sink is not None:
+                p = np.concatenate([q for q, _ in stft_parts]) if len(stft_parts) > 1 else stft_parts[0][0]
+                S = np.concatenate([T for _, T in stft_parts], axis=1) if len(stft_parts) > 1 else stft_parts[0][1]
                 t = self._stage_origin / fs + self._stft.frame_times(p)
                 self.stft_sink(t, self._stft.f, S)
         if recs and self._fftr is not None:
