@@ -12,9 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ChannelBlock:
     """Consecutive samples of one channel, as an NI DAQ delivers them.
+
+    Treat it as immutable (nothing here changes a block after it is made). It is a slotted, not
+    a frozen, dataclass: a frozen one's ``__init__`` costs 3x more, and the live nodes make one
+    per received message (300 per second per gearbox).
 
     Attributes
     ----------
@@ -46,7 +50,7 @@ class ChannelBlock:
         a = self.samples
         if type(a) is not np.ndarray or a.dtype != np.float32:  # noqa: E721 - the exact type is the fast path
             a = np.asarray(a).astype(np.float32, copy=False)
-            object.__setattr__(self, "samples", a)
+            self.samples = a
         if a.ndim != 1:
             raise ValueError(f"ChannelBlock.samples must be 1-D, got shape {a.shape}")
         # math, not numpy: this runs for every received message (300/s per gearbox)
