@@ -245,6 +245,7 @@ class GearDiagNode(Node):
 
     def _new_monitor(self) -> Monitor:
         self._spectrogram: _Spectrogram | None = None
+        self._stft_out: list[tuple[int, np.ndarray, np.ndarray]] = []  # (first frame, f, |S|) for diag/stft
         self._learned_saved = False
         return Monitor(self._cfg, baseline=self._baseline, sensor=self._p["sensor"] or None, stft_sink=self._on_stft)
 
@@ -367,6 +368,7 @@ class GearDiagNode(Node):
         self.pub_health.publish(m)
         self.pub_fault.publish(Bool(data=r.state == "FAULT"))
         self.n_health += 1
+        self._publish_stft()
         if self._spectrogram is not None and self.pub_image.get_subscription_count() > 0:
             img = Image()
             img.header.stamp = m.header.stamp
@@ -379,37 +381,55 @@ class GearDiagNode(Node):
             self.pub_image.publish(img)
 
     def _on_stft(self, t: np.ndarray, f: np.ndarray, S: np.ndarray) -> None:
-        """Monitor callback with one window's STFT frames: diag/stft and the spectrogram buffer."""
+        """Monitor callback with STFT frames as they are computed: the frames of diag/stft (sent
+        with the next GearHealth) and the spectrogram columns, each every k-th frame of the stream."""
         c = self._cfg.stft
-        keep = t >= 0.0  # frames centred before the stream start are the zero-padded border
-        t, S = t[keep], S[:, keep]
+        if t.size and t[0] < 0.0:  # frames centred before the stream start are the zero-padded border
+            k = int(np.searchsorted(t, 0.0))
+            t, S = t[k:], S[:, k:]
         if t.size == 0:
             return
-        stride = int(self._p["stft_publish_stride"])
         period = c.hop / c.fs_hz
+        p0 = int(round(t[0] / period))  # stream frame index of the first frame
+        stride = int(self._p["stft_publish_stride"])
         if self.pub_stft.get_subscription_count() > 0:
-            sel = np.abs(S[:, ::stride])  # magnitudes of the published frames only
-            msg = StftFrame()
-            msg.header.stamp = time_msg(max(0, self._stamp_offset_ns + int(round(t[0] * 1e9))))
-            msg.header.frame_id = self._monitor.sensor or "accel"
-            msg.analysis_rate = float(c.fs_hz)
-            msg.window_length = int(c.length)
-            msg.hop = int(c.hop * stride)
-            msg.window = f"kaiser(beta={c.beta:g})" if c.window == "kaiser" else c.window
-            msg.scaling = c.scaling or "none"
-            unit = "m/s^2" if self._cfg.accel_scale != 1.0 else self._accel_unit
-            msg.unit = unit if c.scaling != "psd" else f"({unit})^2/Hz"
-            msg.first_frame = int(round(t[0] / (period * stride)))
-            msg.frame_period = float(period * stride)
-            msg.frequencies = array.array("f", np.asarray(f, dtype=np.float32).tobytes())
-            msg.n_frames = int(sel.shape[1])
-            msg.magnitude = array.array("f", np.ascontiguousarray(sel.T, dtype=np.float32).tobytes())
-            self.pub_stft.publish(msg)
+            off = (-p0) % stride
+            if off < t.size:
+                self._stft_out.append((p0 + off, f, np.abs(S[:, off::stride])))
         col = max(1, int(round(self._p["spectrogram_column_s"] / period)))
         if self._spectrogram is None or self._spectrogram.db.shape[0] != f.size:
             n_cols = max(1, int(round(self._p["spectrogram_history_s"] / (col * period))))
             self._spectrogram = _Spectrogram(f.size, n_cols, float(self._p["spectrogram_range_db"]))
-        self._spectrogram.push(np.abs(S[:, ::col]))
+        off = (-p0) % col
+        if off < t.size:
+            self._spectrogram.push(np.abs(S[:, off::col]))
+
+    def _publish_stft(self) -> None:
+        """diag/stft: the frames gathered since the last message, in one StftFrame."""
+        parts, self._stft_out = self._stft_out, []
+        if not parts or self.pub_stft.get_subscription_count() == 0:
+            return
+        c = self._cfg.stft
+        stride = int(self._p["stft_publish_stride"])
+        period = c.hop / c.fs_hz
+        p_first, f, _ = parts[0]
+        mag = parts[0][2] if len(parts) == 1 else np.concatenate([m for _, _, m in parts], axis=1)
+        msg = StftFrame()
+        msg.header.stamp = time_msg(max(0, self._stamp_offset_ns + int(round(p_first * period * 1e9))))
+        msg.header.frame_id = self._monitor.sensor or "accel"
+        msg.analysis_rate = float(c.fs_hz)
+        msg.window_length = int(c.length)
+        msg.hop = int(c.hop * stride)
+        msg.window = f"kaiser(beta={c.beta:g})" if c.window == "kaiser" else c.window
+        msg.scaling = c.scaling or "none"
+        unit = "m/s^2" if self._cfg.accel_scale != 1.0 else self._accel_unit
+        msg.unit = unit if c.scaling != "psd" else f"({unit})^2/Hz"
+        msg.first_frame = int(p_first // stride)
+        msg.frame_period = float(period * stride)
+        msg.frequencies = array.array("f", np.asarray(f, dtype=np.float32).tobytes())
+        msg.n_frames = int(mag.shape[1])
+        msg.magnitude = array.array("f", np.ascontiguousarray(mag.T, dtype=np.float32).tobytes())
+        self.pub_stft.publish(msg)
 
     def _heartbeat(self) -> None:
         try:

@@ -270,8 +270,9 @@ class Monitor:
     sensor:
         Sensor name; default: the first accelerometer block's frame_id (or "accel").
     stft_sink:
-        Optional ``callable(t_s, f_hz, S)`` receiving the rolling STFT frames of each window
-        (``S`` complex, shape ``(len(f), len(t))``).
+        Optional ``callable(t_s, f_hz, S)`` receiving the rolling STFT frames as they are computed
+        (in order, several calls per window; ``S`` complex, shape ``(len(f), len(t))``, frame centre
+        times ``t_s`` in stream seconds).
     """
 
     def __init__(self, config: MonitorConfig | None = None, baseline: Baseline | SensorBaseline | None = None,
@@ -644,8 +645,13 @@ class Monitor:
             p, S = self._stft.feed(self._rs_stft.process(ac))
             if p.size:
                 self._stft_parts.append((p, S))
+                self._to_sink(p, S)
         if self._fftr is not None and self._rs_fft is not None:
             self._fft_recs.extend(self._fftr.feed(self._rs_fft.process(ac)))
+
+    def _to_sink(self, p: np.ndarray, S: np.ndarray) -> None:
+        if self.stft_sink is not None and self._stft is not None and self._fs:
+            self.stft_sink(self._stage_origin / self._fs + self._stft.frame_times(p), self._stft.f, S)
 
     def _close_window(self) -> None:
         fs, W = self._fs, self._W
@@ -667,6 +673,7 @@ class Monitor:
                 p, S = self._stft.feed(self._rs_stft.process(ac_run))
                 if p.size:
                     stft_parts.append((p, S))
+                    self._to_sink(p, S)
             if self._fftr is not None and self._rs_fft is not None:
                 recs = self._fftr.feed(self._rs_fft.process(ac_run))
         self._staged = 0
@@ -676,11 +683,6 @@ class Monitor:
             p0 = int(stft_parts[0][0][0])
             sel = [T[:, (p0 - int(q[0])) % step :: step] for q, T in stft_parts]
             extra.update(_tf_indicators(sel[0] if len(sel) == 1 else np.concatenate(sel, axis=1)))
-            if self.stft_sink is not None:
-                p = np.concatenate([q for q, _ in stft_parts]) if len(stft_parts) > 1 else stft_parts[0][0]
-                S = np.concatenate([T for _, T in stft_parts], axis=1) if len(stft_parts) > 1 else stft_parts[0][1]
-                t = self._stage_origin / fs + self._stft.frame_times(p)
-                self.stft_sink(t, self._stft.f, S)
         if recs and self._fftr is not None:
             fft_amp = recs[-1][1]
             k = int(np.argmax(fft_amp[1:])) + 1
