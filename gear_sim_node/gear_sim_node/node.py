@@ -53,10 +53,12 @@ from gear_stream.codec import block_to_msg, time_msg
 NS_PER_S = 1_000_000_000
 #: Extra channels of the simulation for ``joint_states`` (input/output shaft speed and torque).
 JOINT_CHANNELS = ("omega2", "T_in")
-#: Smallest block the core computes at once (``Simulation.step`` is ~2x cheaper per sample at
-#: 2560 than at 256 samples): realtime. As fast as possible computes 1 s blocks (fewer snapshots
-#: and Python-level calls per simulated second).
-MIN_BLOCK_SAMPLES = 2560
+#: Samples the core computes at once in real time (0.5 s at 25.6 kHz): the per-block Python work
+#: (DAQ emulation, Simulation.step bookkeeping) is paid 2 times a second instead of 10; node CPU
+#: 4.6-4.8 % against 5.2-6.0 % with 2560-sample blocks, back to back (benchmarks/bench_sim_node.py).
+#: The lookahead does not delay a parameter change (ChunkStream rewinds); computing a block takes
+#: ~3 ms of the executor's time twice a second. As fast as possible computes AFAP_BLOCK_S blocks.
+MIN_BLOCK_SAMPLES = 12800
 #: Data between two snapshots of the simulation state (the rewind points of a parameter change).
 SNAPSHOT_INTERVAL_S = 1.0
 AFAP_BLOCK_S = 0.5
