@@ -638,20 +638,21 @@ class Monitor:
         lo = self._run_from + self._staged
         if self._filled <= lo:
             return
-        ac = self._dc.process(self._buf[lo : self._filled])
         self._staged = self._filled - self._run_from
+        self._run_stages(self._dc.process(self._buf[lo : self._filled]))
+
+    def _run_stages(self, ac: np.ndarray) -> None:
+        """DC-free samples through the resamplers, STFT (and its sink) and FFT; outputs kept for
+        the window's end."""
         self._ac_parts.append(ac)
         if self._stft is not None and self._rs_stft is not None:
             p, S = self._stft.feed(self._rs_stft.process(ac))
             if p.size:
                 self._stft_parts.append((p, S))
-                self._to_sink(p, S)
+                if self.stft_sink is not None and self._fs:
+                    self.stft_sink(self._stage_origin / self._fs + self._stft.frame_times(p), self._stft.f, S)
         if self._fftr is not None and self._rs_fft is not None:
             self._fft_recs.extend(self._fftr.feed(self._rs_fft.process(ac)))
-
-    def _to_sink(self, p: np.ndarray, S: np.ndarray) -> None:
-        if self.stft_sink is not None and self._stft is not None and self._fs:
-            self.stft_sink(self._stage_origin / self._fs + self._stft.frame_times(p), self._stft.f, S)
 
     def _close_window(self) -> None:
         fs, W = self._fs, self._W
@@ -661,22 +662,12 @@ class Monitor:
         fft_amp = None
         if self._dc is not None:
             self._advance_stages()
-            parts, self._ac_parts = self._ac_parts, []
-            ac_run = parts[0] if len(parts) == 1 else np.concatenate(parts)
-            stft_parts, self._stft_parts = self._stft_parts, []
-            recs, self._fft_recs = self._fft_recs, []
         else:  # window-mean removal: the stages run on the whole window now
             run = self._buf[self._run_from :]
-            ac_run = run - run.mean()
-            stft_parts, recs = [], []
-            if self._stft is not None and self._rs_stft is not None:
-                p, S = self._stft.feed(self._rs_stft.process(ac_run))
-                if p.size:
-                    stft_parts.append((p, S))
-                    self._to_sink(p, S)
-            if self._fftr is not None and self._rs_fft is not None:
-                recs = self._fftr.feed(self._rs_fft.process(ac_run))
-        self._staged = 0
+            self._run_stages(run - run.mean())
+        parts, stft_parts, recs = self._ac_parts, self._stft_parts, self._fft_recs
+        self._clear_staged()
+        ac_run = parts[0] if len(parts) == 1 else np.concatenate(parts)
         if stft_parts and self._stft is not None:
             step = max(1, int(round(_TF_FRAME_STEP_S * self.cfg.stft.fs_hz / self.cfg.stft.hop)))
             # every step-th frame of the window, part by part (no copy of the whole window's STFT)
