@@ -245,7 +245,7 @@ class GearDiagNode(Node):
 
     def _new_monitor(self) -> Monitor:
         self._spectrogram: _Spectrogram | None = None
-        self._stft_out: list[tuple[int, np.ndarray, np.ndarray]] = []  # (first frame, f, |S|) for diag/stft
+        self._stft_out: list[tuple[int, int, np.ndarray, np.ndarray]] = []  # (first frame, stride, f, |S|): diag/stft
         self._learned_saved = False
         return Monitor(self._cfg, baseline=self._baseline, sensor=self._p["sensor"] or None, stft_sink=self._on_stft)
 
@@ -393,9 +393,11 @@ class GearDiagNode(Node):
         p0 = int(round(t[0] / period))  # stream frame index of the first frame
         stride = int(self._p["stft_publish_stride"])
         if self.pub_stft.get_subscription_count() > 0:
+            if self._stft_out and self._stft_out[-1][1] != stride:  # the stride was changed: one message each
+                self._publish_stft()
             off = (-p0) % stride
             if off < t.size:
-                self._stft_out.append((p0 + off, f, np.abs(S[:, off::stride])))
+                self._stft_out.append((p0 + off, stride, f, np.abs(S[:, off::stride])))
         col = max(1, int(round(self._p["spectrogram_column_s"] / period)))
         if self._spectrogram is None or self._spectrogram.db.shape[0] != f.size:
             n_cols = max(1, int(round(self._p["spectrogram_history_s"] / (col * period))))
@@ -410,10 +412,9 @@ class GearDiagNode(Node):
         if not parts or self.pub_stft.get_subscription_count() == 0:
             return
         c = self._cfg.stft
-        stride = int(self._p["stft_publish_stride"])
         period = c.hop / c.fs_hz
-        p_first, f, _ = parts[0]
-        mag = parts[0][2] if len(parts) == 1 else np.concatenate([m for _, _, m in parts], axis=1)
+        p_first, stride, f, _ = parts[0]
+        mag = parts[0][3] if len(parts) == 1 else np.concatenate([m for *_, m in parts], axis=1)
         msg = StftFrame()
         msg.header.stamp = time_msg(max(0, self._stamp_offset_ns + int(round(p_first * period * 1e9))))
         msg.header.frame_id = self._monitor.sensor or "accel"

@@ -362,6 +362,30 @@ def test_stft_frames_and_spectrogram_image(ros_context, spinner):
     assert img.encoding == "mono8" and img.height == 129 and img.width == 500 and len(img.data) == 129 * 500
 
 
+def test_stft_frames_stay_consistent_when_the_stride_changes(ros_context, spinner):
+    from rclpy.parameter import Parameter
+
+    items = synthetic_blocks(6.0)
+    # no joining: each block reaches the analysis as it arrives, so when the stride changes
+    # mid-window, frames of the old stride are gathered and not yet sent
+    node = spinner.add(make_node(ctx := ros_context, coalesce_max_samples=1, **SYN))
+    sink = Sink(spinner, ctx)
+    feeder = Feeder(spinner, node)
+    half = len(items) // 2 + 7
+    feeder.publish(items[:half])
+    assert node.set_parameters([Parameter("stft_publish_stride", value=5)])[0].successful
+    feeder.publish(items[half:])
+    assert spinner.spin_until(lambda: len(sink.windows()) >= node.n_health and len(sink.stft) >= 5, 5.0)
+    assert {f.hop for f in sink.stft} == {8, 5}
+    for f in sink.stft:  # each message holds frames of one stride only
+        assert len(f.magnitude) == f.n_frames * 129 and abs(f.frame_period - f.hop / 1000.0) < 1e-12
+    # consecutive messages cover consecutive stream frames (first_frame * hop is the stream frame
+    # index): no overlap, and no gap beyond what the two strides leave between them
+    for a, b in zip(sink.stft, sink.stft[1:]):
+        a_last = (a.first_frame + a.n_frames - 1) * a.hop
+        assert a_last < b.first_frame * b.hop <= a_last + a.hop + b.hop - 1
+
+
 # ---- live against offline -----------------------------------------------------------------------------
 def test_live_replay_with_sim_time_equals_gear_diag_analyze(ros_context, spinner, tmp_path):
     import rclpy
