@@ -62,37 +62,29 @@ def _hann(n: int) -> np.ndarray:
 
 def rms(x: np.ndarray) -> float:
     """Root mean square, ``sqrt(mean(x²))`` (paper Table 3; includes any DC)."""
-    x = np.asarray(x, dtype=np.float64)
-    return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
+    return math.sqrt(central_moments(x)[1])
 
 
 def std(x: np.ndarray) -> float:
     """Standard deviation σ, ``sqrt(mean((x − μ)²))`` (paper Table 3; population form)."""
-    x = np.asarray(x, dtype=np.float64)
-    return float(np.std(x)) if x.size else float("nan")
+    return math.sqrt(central_moments(x)[2])
 
 
 def peak(x: np.ndarray) -> float:
     """Largest absolute deviation from the mean, ``max |x − μ|``."""
-    x = np.asarray(x, dtype=np.float64)
-    return float(np.max(np.abs(x - x.mean()))) if x.size else float("nan")
+    return central_moments(x)[6]
 
 
 def crest_factor(x: np.ndarray) -> float:
     """Peak over σ of the mean-removed signal (√2 for a sine, ≈ 4–5 for Gaussian noise windows)."""
-    s = std(x)
-    return peak(x) / s if s > 0 else float("nan")
+    _, _, m2, _, _, _, pk = central_moments(x)
+    return pk / math.sqrt(m2) if m2 > 0 else float("nan")
 
 
 def kurtosis(x: np.ndarray) -> float:
     """Normalised fourth central moment, ``mean((x−μ)⁴) / σ⁴`` (Gaussian 3, sine 1.5)."""
-    x = np.asarray(x, dtype=np.float64)
-    if x.size == 0:
-        return float("nan")
-    d = x - x.mean()
-    d2 = d * d
-    m2 = d2.mean()
-    return float(np.dot(d2, d2) / d.size / (m2 * m2)) if m2 > 0 else float("nan")
+    _, _, m2, m4, _, _, _ = central_moments(x)
+    return m4 / (m2 * m2) if m2 > 0 else float("nan")
 
 
 def velocity_rms(accel: np.ndarray, fs_hz: float, band_hz: tuple[float, float] = (10.0, 1000.0)) -> float:
