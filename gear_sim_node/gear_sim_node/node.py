@@ -184,8 +184,8 @@ class ChunkStream:
         self._phi2 = 0.0  # output shaft angle at the simulation's position [rad]
         self._pending: deque[_Block] = deque()
         self._snaps: deque[_Snapshot] = deque()  # the latest one at or before next_sample, and later ones
-        self._snapshot_every = max(1, int(SNAPSHOT_INTERVAL_S * self.sample_rate) // self.block)
-        self._blocks_since_snap = 0
+        # whole blocks between snapshots, at most SNAPSHOT_INTERVAL_S of data (at least one block)
+        self._snapshot_spacing = max(1, int(SNAPSHOT_INTERVAL_S * self.sample_rate) // self.block) * self.block
 
     @property
     def sim(self) -> Simulation:
@@ -282,11 +282,9 @@ class ChunkStream:
 
     def _compute(self, n: int) -> None:
         first = self.sim.sample_index
-        if not self._snaps or self._blocks_since_snap >= self._snapshot_every:
+        if not self._snaps or first - self._snaps[-1].first_sample >= self._snapshot_spacing:
             self._snaps.append(_Snapshot(first, self._snapshot(), self._phi2))
-            self._blocks_since_snap = 0
             self._prune_snapshots()
-        self._blocks_since_snap += 1
         blocks, shafts = self._read(n)
         self._pending.append(_Block(first, blocks, shafts))
 
