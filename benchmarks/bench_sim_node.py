@@ -3,13 +3,15 @@
     . ./setup.bash && python benchmarks/bench_sim_node.py [--rt-seconds 60] [--afap-seconds 15]
 
 Each figure runs the node executable (``gear_sim_node``, its own process) and a subscriber in a third
-process (tests/integration/sim_subscriber.py: reliable, raw, first_sample from the CDR bytes):
+process (tests/integration/sim_subscriber.py: reliable, raw, first_sample from the CDR bytes, in an
+EventsExecutor like gear_diag_node's):
 
 - real time (``realtime: true``, default chunk 256): CPU of the node process (/proc utime + stime)
   in 5 s windows after streaming began, median, in % of one core; chunks dropped at the subscriber.
 - as fast as possible (``realtime: false``): simulated seconds per wall second at the subscriber in
-  1 s windows, median; dropped chunks; for chunk 256 with a depth-100 (gear_stream.qos.DAQ) and a
-  KEEP_ALL subscriber, and for chunk 2560.
+  1 s windows, median; dropped chunks; node and subscriber CPU; for chunk 256 with a depth-100
+  (gear_stream.qos.DAQ) and a KEEP_ALL subscriber, a KEEP_ALL subscriber in rclpy's
+  SingleThreadedExecutor (for comparison: its per-message cost then limits the rate), and chunk 2560.
 
 Targets (issue 4): CPU <= 5 % of one core, throughput >= 50, 0 dropped. Total runtime ~2 min.
 The machine is shared: figures vary with the other load (printed: the load average).
@@ -65,6 +67,7 @@ def run(ns: str, seconds: float, node_params: list[str], sub_flags: list[str], c
         node = subprocess.Popen(args, env=env, stderr=subprocess.DEVNULL)
         wait_line(sub, "first", 60)
         windows = []
+        t_start, c_node, c_sub = time.monotonic(), cpu_s(node.pid), cpu_s(sub.pid)
         if cpu_window_s > 0:
             t0 = t = time.monotonic()
             c = cpu_s(node.pid)
@@ -73,6 +76,10 @@ def run(ns: str, seconds: float, node_params: list[str], sub_flags: list[str], c
                 t2, c2 = time.monotonic(), cpu_s(node.pid)
                 windows.append(100.0 * (c2 - c) / (t2 - t))
                 t, c = t2, c2
+        else:
+            time.sleep(max(0.0, seconds - 1.0))
+        dt = time.monotonic() - t_start
+        cpu = {"node": 100.0 * (cpu_s(node.pid) - c_node) / dt, "subscriber": 100.0 * (cpu_s(sub.pid) - c_sub) / dt}
         out = json.loads(sub.stdout.readline())
         sub.wait(timeout=30)
     finally:
@@ -82,6 +89,7 @@ def run(ns: str, seconds: float, node_params: list[str], sub_flags: list[str], c
         if sub.poll() is None:
             sub.kill()
     out["cpu_windows"] = windows
+    out["cpu"] = cpu
     return out
 
 
@@ -110,14 +118,16 @@ def main() -> int:
     for label, params, flags, secs in (
         ("chunk 256, depth-100 subscriber", ["realtime:=false"], [], a.afap_seconds),
         ("chunk 256, KEEP_ALL subscriber", ["realtime:=false"], ["--keep-all"], a.afap_seconds / 2),
+        ("chunk 256, KEEP_ALL subscriber in a SingleThreadedExecutor", ["realtime:=false"],
+         ["--keep-all", "--single-threaded"], a.afap_seconds / 2),
         ("chunk 2560, depth-100 subscriber", ["realtime:=false", "chunk_samples:=2560"], [], a.afap_seconds / 2),
     ):
         out = run("/bench_afap", secs, params, flags)
         chunks, dropped, rate = summary(out)
         r = out["stats"]["accel"]["rate"]
         print(f"as fast as possible, {label}, {secs:g} s: {rate:.1f} sim s per wall s (median of {len(r)} 1 s windows, "
-              f"min {min(r):.1f}, max {max(r):.1f}); {chunks} chunks per channel, dropped {dropped}  "
-              f"[target >= 50, 0 dropped]")
+              f"min {min(r):.1f}, max {max(r):.1f}); {chunks} chunks per channel, dropped {dropped}; CPU node "
+              f"{out['cpu']['node']:.0f} %, subscriber {out['cpu']['subscriber']:.0f} %  [target >= 50, 0 dropped]")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

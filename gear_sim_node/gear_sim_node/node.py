@@ -62,9 +62,6 @@ MIN_BLOCK_SAMPLES = 12800
 #: Data between two snapshots of the simulation state (the rewind points of a parameter change).
 SNAPSHOT_INTERVAL_S = 1.0
 AFAP_BLOCK_S = 0.5
-#: As fast as possible: chunks per channel published per timer tick (an executor cycle costs
-#: ~100 us: one chunk per tick halved the throughput).
-AFAP_CHUNKS_PER_TICK = 10
 #: Core parameters that the node exposes under their own names (runtime or read-only).
 NODE_LEVEL = {"speed": "speed", "TL": "load_torque", "sample_rate": "sample_rate"}
 RUNTIME = ("fault", "fault_severity", "speed", "load_torque")
@@ -74,8 +71,10 @@ MAX_CATCH_UP_CHUNKS = 50
 #: reliable subscriber (below the DAQ depth of 100, so the writer's keep-last queue never drops an
 #: unacknowledged chunk). "All acknowledged" needs a pause in publishing (a reader answers a
 #: heartbeat only after its response delay, 5 ms by default), so the node publishes up to the
-#: limit, then computes ahead while it waits, and blocks up to AFAP_ACK_WAIT_S per tick (the
-#: executor serves the parameter services in between).
+#: limit in one timer tick, then computes ahead while it waits, and blocks up to AFAP_ACK_WAIT_S per
+#: tick (the executor serves the parameter services in between). The whole window in one tick
+#: (~6 ms of publishing) instead of 10 chunks per tick: 55-58 against 46-47 sim s/s, back to back
+#: (an executor cycle costs ~100-200 us).
 AFAP_MAX_UNACKED = 80
 AFAP_ACK_WAIT_S = 0.002
 
@@ -532,7 +531,7 @@ class GearSimNode(Node):
         else:
             if self._unacked and self._all_acked(self._no_wait):
                 self._unacked = 0
-            n = min(AFAP_CHUNKS_PER_TICK, AFAP_MAX_UNACKED - self._unacked)
+            n = AFAP_MAX_UNACKED - self._unacked
             if n <= 0:
                 if s.lookahead < s.block:
                     s.prefetch(ahead=True)  # useful work while the acknowledgements travel

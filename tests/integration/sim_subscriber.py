@@ -1,9 +1,12 @@
 """Count the DAQ chunks of one simulated gearbox from its own OS process (test and benchmark helper).
 
-usage: python sim_subscriber.py NAMESPACE SECONDS [--keep-all] [--deserialize]
+usage: python sim_subscriber.py NAMESPACE SECONDS [--keep-all] [--deserialize] [--single-threaded]
 
 Subscribes reliable to NAMESPACE/daq/{accel,speed,torque} (gear_stream.qos.DAQ, or KEEP_ALL with
---keep-all), raw by default (first_sample read from the CDR bytes with gear_stream.cdr), prints
+--keep-all), raw by default (first_sample read from the CDR bytes with gear_stream.cdr), in an
+EventsExecutor (the executor of gear_diag_node and the recorder; --single-threaded: rclpy's
+SingleThreadedExecutor: ~110 instead of ~25 us of CPU per message, measured at rate 0, and then the
+subscriber limits the throughput), prints
 ``ready`` once subscribed and ``first`` at the first chunk, and after SECONDS of streaming one JSON
 line: per topic the chunks received, the gaps and missing chunks in first_sample, the first and last
 sample, and the simulated seconds per wall second in 1 s windows.
@@ -17,6 +20,7 @@ import time
 import rclpy
 from gear_msgs.msg import SampleBlock
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gear_stream import qos
@@ -64,12 +68,12 @@ def main() -> int:
 
     for t in TOPICS:
         node.create_subscription(SampleBlock, f"{ns.rstrip('/')}/daq/{t}", make(t), profile, raw=not deserialize)
-    ex = SingleThreadedExecutor()
+    ex = SingleThreadedExecutor() if "--single-threaded" in sys.argv else EventsExecutor()
     ex.add_node(node)
     print("ready", flush=True)
     deadline = time.monotonic() + 120.0
     while (not t_first or time.perf_counter() - t_first[0] < seconds) and time.monotonic() < deadline:
-        ex.spin_once(timeout_sec=0.05)
+        ex.spin_once(timeout_sec=0.05)  # spin_once: EventsExecutor.spin() busy-loops on this rclpy
     print(json.dumps({"stats": stats, "cpu_s": time.process_time()}), flush=True)
     node.destroy_node()
     rclpy.shutdown()
