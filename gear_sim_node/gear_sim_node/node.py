@@ -48,14 +48,16 @@ from gear_sim_node.dynamics.parameters import PRESETS, SPEC, ParameterError, Par
 from gear_sim_node.dynamics.simulation import DAQ_CHANNELS, SimBlock, Simulation
 from gear_stream import qos, topics
 from gear_stream.blocks import ChannelBlock
-from gear_stream.codec import block_to_msg, time_msg
+from gear_stream.cdr import encode_sample_blocks
+from gear_stream.codec import time_msg
 
 NS_PER_S = 1_000_000_000
 #: Extra channels of the simulation for ``joint_states`` (input/output shaft speed and torque).
 JOINT_CHANNELS = ("omega2", "T_in")
 #: Samples the core computes at once in real time (0.5 s at 25.6 kHz): the per-block Python work
 #: (DAQ emulation, Simulation.step bookkeeping) is paid 2 times a second instead of 10; node CPU
-#: 4.6-4.8 % against 5.2-6.0 % with 2560-sample blocks, back to back (benchmarks/bench_sim_node.py).
+#: 4.6-4.8 % against 5.2-6.0 % with 2560-sample blocks, back to back (benchmarks/bench_sim_node.py;
+#: 3.2 % since the chunks are published as pre-encoded CDR bytes).
 #: The lookahead does not delay a parameter change (ChunkStream rewinds); computing a block takes
 #: ~3 ms of the executor's time twice a second. As fast as possible computes AFAP_BLOCK_S blocks.
 MIN_BLOCK_SAMPLES = 12800
@@ -109,9 +111,11 @@ class JointSample:
 @dataclass(frozen=True)
 class Chunk:
     """``blocks``: one :class:`ChannelBlock` per relative DAQ topic, sample-aligned;
+    ``payloads``: the same as serialized gear_msgs/SampleBlock (CDR bytes, what the node publishes);
     ``joints``: the shafts at the chunk's last sample."""
 
     blocks: dict[str, ChannelBlock]
+    payloads: dict[str, bytes]
     joints: JointSample
 
     @property
@@ -131,6 +135,7 @@ class _Block:
     blocks: dict[str, ChannelBlock]
     shafts: dict[str, np.ndarray]
     offset: int = 0  # samples handed out
+    payloads: dict[str, list[bytes]] | None = None  # per topic, one per chunk (encoded when first handed out)
 
 
 @dataclass
@@ -232,12 +237,16 @@ class ChunkStream:
         stamp = self.stamp_ns(first)
         out = {rel: ChannelBlock(b.samples[i:j], first, b.sample_rate, stamp, b.quantity, b.unit, b.frame_id)
                for rel, b in blocks.items()}
+        if blk.payloads is None:
+            blk.payloads = self._encode(blk, end)
+        c = i // self.chunk
+        payloads = {rel: p[c] for rel, p in blk.payloads.items()}
         k = j - 1
         joints = JointSample(first + (j - i) - 1, (float(shafts["phi1"][k]), float(shafts["phi2"][k])),
                              (float(shafts["omega1"][k]), float(shafts["omega2"][k])),
                              (float(shafts["T_in"][k]), float(shafts["T_out"][k])))
         self.next_sample = first + (j - i)
-        return Chunk(out, joints)
+        return Chunk(out, payloads, joints)
 
     def apply(self, change: Callable[[Simulation], None]) -> int:
         """Run ``change(sim)`` so that it acts from :attr:`next_sample` on; returns that sample."""
@@ -278,6 +287,15 @@ class ChunkStream:
         shafts = {"phi1": sb["phi1"], "phi2": np.mod(phi2, 2 * math.pi), "omega1": sb["omega1"], "omega2": omega2,
                   "T_in": sb["T_in"], "T_out": sb["T_out"]}
         return blocks, shafts
+
+    def _encode(self, blk: _Block, end: int) -> dict[str, list[bytes]]:
+        """The CDR bytes of every chunk of ``blk`` (blocks are whole chunks), stamped from
+        ``stamp0_ns`` (encoded when the block's first chunk is handed out: after the stream started)."""
+        c = self.chunk
+        assert end % c == 0, (end, c)
+        stamps = [self.stamp_ns(blk.first_sample + m * c) for m in range(end // c)]
+        return {rel: encode_sample_blocks(b.samples.reshape(-1, c), blk.first_sample, b.sample_rate, stamps,
+                                          b.quantity, b.unit, b.frame_id) for rel, b in blk.blocks.items()}
 
     def _compute(self, n: int) -> None:
         first = self.sim.sample_index
@@ -491,7 +509,6 @@ class GearSimNode(Node):
     # ---- publishing ----
     def _create_io(self) -> None:
         self._pubs = {rel: self.create_publisher(SampleBlock, rel, qos.DAQ) for rel in self.stream.topics}
-        self._msgs = {rel: SampleBlock() for rel in self.stream.topics}
         self._joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, JOINT_STATES_QOS)
         self._clock_pub = None if self.realtime else self.create_publisher(Clock, "/clock", CLOCK_QOS)
         fs = self.stream.sample_rate
@@ -549,8 +566,8 @@ class GearSimNode(Node):
         return all(p.wait_for_all_acked(timeout) for p in self._pubs.values())
 
     def _publish(self, chunk: Chunk) -> None:
-        for rel, block in chunk.blocks.items():
-            self._pubs[rel].publish(block_to_msg(block, self._msgs[rel]))
+        for rel, data in chunk.payloads.items():
+            self._pubs[rel].publish(data)  # serialized bytes (gear_stream.cdr): no message object per chunk
         p = self._joint_period
         if p and (chunk.end_sample - 1) // p > (chunk.first_sample - 1) // p \
                 and self._joint_pub.get_subscription_count() > 0:

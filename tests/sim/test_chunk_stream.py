@@ -41,3 +41,25 @@ def test_changes_with_blocks_ahead_act_from_the_next_sample_exactly():
     lsb = 2 * p.adc_range / 2**p.adc_bits / (p.accel_sensitivity * 1e-3 / 9.80665 * p.accel_gain)
     diff = np.abs(got - want)
     assert diff.max() <= 1.01 * lsb and np.mean(diff == 0) > 0.99
+
+
+def test_payloads_are_the_chunks_serialized():
+    """What the node publishes (Chunk.payloads) decodes to the chunk's blocks, across block
+    boundaries and a rewind, with the stamps from stamp0_ns."""
+    from gear_stream.cdr import decode_sample_block
+
+    s = ChunkStream(load_parameters("rig"), seed=1, chunk=CHUNK, block_samples=2560)
+    s.stamp0_ns = 1_797_275_760_000_000_000
+    chunks = [s.next_chunk() for _ in range(15)]
+    s.apply(lambda sim: sim.set_fault("eccentricity"))
+    chunks += [s.next_chunk() for _ in range(15)]
+    for c in chunks:
+        assert set(c.payloads) == set(c.blocks)
+        for rel, b in c.blocks.items():
+            d = decode_sample_block(c.payloads[rel])
+            assert (d.first_sample, d.stamp_ns, d.sample_rate, d.quantity, d.unit, d.frame_id) == \
+                (b.first_sample, b.stamp_ns, b.sample_rate, b.quantity, b.unit, b.frame_id)
+            assert np.array_equal(d.samples, b.samples)
+    firsts = [c.first_sample for c in chunks]
+    assert firsts == [k * CHUNK for k in range(30)]
+    assert chunks[1].blocks["daq/accel"].stamp_ns - chunks[0].blocks["daq/accel"].stamp_ns == 10_000_000

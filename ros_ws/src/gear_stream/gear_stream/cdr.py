@@ -1,4 +1,4 @@
-"""Direct CDR decoding of gear_msgs/msg/SampleBlock (ROS-free).
+"""Direct CDR decoding and encoding of gear_msgs/msg/SampleBlock (ROS-free).
 
 A subscriber of the DAQ topics (300 messages/s per gearbox) spends most of its CPU turning each
 message into Python objects (Header, Time, array.array) before the callback runs. Taking the
@@ -12,12 +12,20 @@ their size relative to the end of that header::
     string quantity, string unit, sequence<float32> samples
 
 Strings are a uint32 length that counts the terminating NUL, then the bytes.
+
+The publishing side is the mirror image: :func:`encode_sample_blocks` writes the messages of
+consecutive equal-length chunks of one channel in one vectorised pass, and ``Publisher.publish``
+takes the bytes as they are (what ``ros2 bag play`` does). The simulator publishes 300 such
+messages per second per gearbox; building each as a Python message object (Header, Time,
+array.array) and converting it in rclpy cost more than sending it.
 """
 from __future__ import annotations
 
 import struct
 
 import numpy as np
+
+from collections.abc import Sequence
 
 from gear_stream.blocks import ChannelBlock
 
@@ -70,3 +78,50 @@ def decode_sample_block(data: bytes | bytearray | memoryview) -> ChannelBlock:
     samples = np.frombuffer(buf, dtype=f32, count=count, offset=off)
     return ChannelBlock(samples=samples, first_sample=int(first), sample_rate=float(fs),
                         stamp_ns=sec * NS_PER_S + nsec, quantity=strings[0], unit=strings[1], frame_id=frame_id)
+
+
+def _cdr_string(text: str) -> bytes:
+    raw = text.encode("utf-8") + b"\0"
+    return struct.pack("<I", len(raw)) + raw
+
+
+def _pad_to(buf: bytearray, align: int) -> None:
+    """Pad ``buf`` to ``align`` bytes relative to the end of the 4-byte encapsulation header."""
+    buf += bytes(-(len(buf) - 4) % align)
+
+
+def encode_sample_blocks(samples: np.ndarray, first_sample: int, sample_rate: float, stamps_ns: Sequence[int],
+                         quantity: str, unit: str, frame_id: str = "") -> list[bytes]:
+    """Little-endian CDR bytes of consecutive SampleBlocks of one channel, one per row.
+
+    ``samples`` has shape (messages, samples per message); row ``k`` starts at sample
+    ``first_sample + k * samples.shape[1]`` and is stamped ``stamps_ns[k]`` [ns]. The bytes equal
+    rclpy's ``serialize_message`` of the same message (tested); decode with
+    :func:`decode_sample_block`.
+    """
+    x = np.asarray(samples)
+    if x.ndim != 2:
+        raise ValueError(f"samples must be 2-D (messages, samples per message), got shape {x.shape}")
+    n, count = x.shape
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    if stamps.shape != (n,):
+        raise ValueError(f"need one stamp per message: {n} messages, stamps of shape {stamps.shape}")
+    head = bytearray(b"\x00\x01\x00\x00" + bytes(8) + _cdr_string(frame_id))
+    _pad_to(head, 8)
+    off_first = len(head)
+    head += struct.pack("<Qd", 0, float(sample_rate))
+    for text in (quantity, unit):
+        _pad_to(head, 4)
+        head += _cdr_string(text)
+    _pad_to(head, 4)
+    head += struct.pack("<I", count)
+    off_samples = len(head)
+    rows = np.empty((n, off_samples + 4 * count), np.uint8)
+    rows[:, :off_samples] = np.frombuffer(bytes(head), np.uint8)
+    sec, nsec = np.divmod(stamps, NS_PER_S)
+    rows[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
+    rows[:, 8:12] = nsec.astype("<u4").view(np.uint8).reshape(n, 4)
+    firsts = np.uint64(first_sample) + np.arange(n, dtype=np.uint64) * np.uint64(count)
+    rows[:, off_first:off_first + 8] = firsts.astype("<u8").view(np.uint8).reshape(n, 8)
+    rows[:, off_samples:] = np.ascontiguousarray(x, dtype="<f4").view(np.uint8).reshape(n, 4 * count)
+    return [r.tobytes() for r in rows]
