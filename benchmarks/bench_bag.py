@@ -3,9 +3,11 @@
 1. Recorder CPU at 25.6 kHz x 3 channels in 256-sample blocks (300 msg/s): a publisher process
    paced in real time, ``gear-bag record`` in its own process; CPU from /proc/<pid>/stat over the
    steady part of the run (target <= 3 % of one core).
-2. Player throughput at ``--rate 0`` (as fast as the subscriber takes it, nothing lost) into a
-   subscriber in another process, in data seconds per wall second (target >= 100x), and the
-   publish-only rate with no subscriber, for comparison.
+2. Player throughput at ``--rate 0`` (as fast as the subscriber takes it) into a subscriber in
+   another process (EventsExecutor, keep-last 100 like gear_diag_node's), in data seconds per wall
+   second (target >= 100x), and the messages received; then into a slow subscriber
+   (SingleThreadedExecutor) with keep-last 100 (it loses messages: acknowledged means received, not
+   taken) and KEEP_ALL; with --merge-blocks 10; and publish-only with no subscriber, for comparison.
 
 Run: ``. ./setup.bash && python benchmarks/bench_bag.py [--seconds 20]``
 """
@@ -70,19 +72,22 @@ SUBSCRIBER = textwrap.dedent(
     from rclpy.experimental import EventsExecutor
     from gear_msgs.msg import SampleBlock
     from gear_stream import qos
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     ns, expected = sys.argv[1], int(sys.argv[2])
     executor = EventsExecutor if sys.argv[3] == "events" else SingleThreadedExecutor
+    profile = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE) \
+        if sys.argv[4] == "keep_all" else qos.DAQ
     rclpy.init(); node = rclpy.create_node("bench_sink")
     got = {"n": 0, "t0": None, "t1": None}
     def cb(_m):
         now = time.monotonic()
         got["t0"] = got["t0"] or now; got["t1"] = now; got["n"] += 1
-    subs = [node.create_subscription(SampleBlock, f"{ns}/daq/{c}", cb, qos.DAQ, raw=True) for c in ("accel", "speed", "torque")]
+    subs = [node.create_subscription(SampleBlock, f"{ns}/daq/{c}", cb, profile, raw=True) for c in ("accel", "speed", "torque")]
     ex = executor(); ex.add_node(node)
     print("ready", flush=True)
     deadline = time.monotonic() + 120
-    while got["n"] < expected and time.monotonic() < deadline:
-        ex.spin_once(timeout_sec=0.05)
+    while got["n"] < expected and time.monotonic() < deadline and (got["t1"] is None or time.monotonic() - got["t1"] < 3):
+        ex.spin_once(timeout_sec=0.05)  # stops 3 s after the last message: the rest was lost
     print(got["n"], (got["t1"] or 0) - (got["t0"] or 0), flush=True)
     """
 )
@@ -147,9 +152,10 @@ def make_bag(path: Path, seconds: float) -> int:
     return 3 * n
 
 
-def bench_player(bag: Path, count: int, seconds: float, merge: int = 1, executor: str = "events") -> tuple[float, int]:
+def bench_player(bag: Path, count: int, seconds: float, merge: int = 1, executor: str = "events",
+                 history: str = "keep_last") -> tuple[float, int]:
     env = os.environ.copy()
-    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, "/gearbox", str(count), executor], env=env,
+    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, "/gearbox", str(count), executor, history], env=env,
                            stdout=subprocess.PIPE, text=True)
     assert sub.stdout.readline().strip() == "ready"
     t0 = time.monotonic()
@@ -206,13 +212,15 @@ def main() -> None:
             got.append(n)
         print(f"PLAYER --rate 0 into a subscriber in another process (EventsExecutor, raw): median "
               f"{statistics.median(speeds):.1f}x real time (target >= 100x); received {got} of {count}")
-        speeds, got = [], []
-        for _ in range(args.repeats):
-            s, n = bench_player(bag, count, play_s, executor="single")
-            speeds.append(s)
-            got.append(n)
-        print(f"PLAYER --rate 0 into a SingleThreadedExecutor subscriber (raw): median {statistics.median(speeds):.1f}x "
-              f"real time; received {got} of {count}")
+        for label, executor, history in (("SingleThreadedExecutor, keep-last 100", "single", "keep_last"),
+                                         ("SingleThreadedExecutor, KEEP_ALL", "single", "keep_all")):
+            speeds, got = [], []
+            for _ in range(args.repeats):
+                s, n = bench_player(bag, count, play_s, executor=executor, history=history)
+                speeds.append(s)
+                got.append(n)
+            print(f"PLAYER --rate 0 into a slow subscriber ({label}, raw; ~110 us per message): median "
+                  f"{statistics.median(speeds):.1f}x real time; received {got} of {count}")
         merge = 10
         speeds, got = [], []
         for _ in range(args.repeats):

@@ -219,12 +219,12 @@ class GearDiagNode(Node):
         for ch, topic in channels.items():
             if self._p["input_format"] == "float32_multi_array":
                 cb = (lambda m, ch=ch: self._on_array(m, ch))
-                self._subs.append(self.create_subscription(Float32MultiArray, topic, cb, qos.DAQ))
+                self._subs.append(self.create_subscription(Float32MultiArray, topic, cb, qos.DAQ_SUBSCRIBER))
             else:
                 # raw: the CDR bytes, decoded by gear_stream.cdr (rclpy's conversion into Python
                 # message objects was most of the node's CPU at 300 messages/s)
                 cb = (lambda m, ch=ch: self._on_block_cdr(m, ch))
-                self._subs.append(self.create_subscription(SampleBlock, topic, cb, qos.DAQ, raw=True))
+                self._subs.append(self.create_subscription(SampleBlock, topic, cb, qos.DAQ_SUBSCRIBER, raw=True))
         self._diag_timer = self.create_timer(self._p["diagnostics_period_s"], self._heartbeat)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(

@@ -177,6 +177,39 @@ def test_play_reproduces_stream_with_timing_and_clock(ros_context, spinner, tmp_
     assert stats.wall_s < 0.9
 
 
+def test_play_as_fast_as_possible_loses_nothing_in_a_slow_keep_all_subscriber(ros_context, spinner, tmp_path):
+    """--rate 0 runs ahead of a subscriber that takes one message per executor turn (acknowledged
+    means received, not taken): the project's KEEP_ALL subscriber profile keeps every message, in
+    order, across many acknowledgement windows."""
+    import rclpy
+    from gear_msgs.msg import SampleBlock
+
+    from gear_bag.player import BagPlayer
+    from gear_stream import qos
+    from gear_stream.bag import BagWriter, read_messages
+    from gear_stream.blocks import ChannelBlock
+    from gear_stream.cdr import decode_sample_block
+
+    path, count = tmp_path / "slow", 600
+    with BagWriter(path) as w:
+        for i in range(count):
+            w.write_block("/gearbox/daq/accel", ChannelBlock(np.zeros(CHUNK, np.float32), i * CHUNK, FS,
+                                                             i * 10_000_000, "acceleration", "m/s^2"))
+    sink = spinner.add(rclpy.create_node("slow_sink", context=ros_context))
+    got: list[int] = []
+    sink.create_subscription(SampleBlock, "/gearbox/daq/accel",
+                             lambda data: got.append(decode_sample_block(data).first_sample), qos.DAQ_SUBSCRIBER, raw=True)
+    player = spinner.add(BagPlayer(lambda: read_messages(path), rate=0.0, ack_window=50, wait_for_subscribers_s=10,
+                                   context=ros_context))
+    stats = player.play(lambda t: spinner.executor.spin_once(timeout_sec=t))
+    assert stats.published == count
+    assert len(got) < count, "the player ran ahead of the subscriber (else this test proves nothing)"
+    assert spinner.spin_until(lambda: len(got) >= count, 20)
+    assert got == list(range(0, count * CHUNK, CHUNK))
+    with pytest.raises(ValueError, match="ack_window"):
+        BagPlayer(lambda: [], rate=0.0, ack_window=0, context=ros_context)
+
+
 def test_play_csv_into_the_diagnostic_node_gives_the_offline_verdicts(ros_context, spinner, tmp_path):
     """A CSV recording streamed by `gear-bag play` is judged by the live node exactly as by `gear-diag analyze`."""
     import json

@@ -169,7 +169,7 @@ def _cmd_play(args: argparse.Namespace, ros_args: list[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from gear_bag.player import BagPlayer, merge_blocks, window
+    from gear_bag.player import ACK_WINDOW, BagPlayer, merge_blocks, window
 
     remap = _parse_remap(args.remap)
     if args.merge_blocks < 1:
@@ -192,8 +192,11 @@ def _cmd_play(args: argparse.Namespace, ros_args: list[str]) -> int:
         # Acknowledgement-paced playback needs prompt acks: Fast DDS' default heartbeat is 3 s.
         os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FAST_ACKS_PROFILE))
     rclpy.init(args=ros_args)
+    if args.ack_window is not None and args.ack_window < 1:
+        raise BagError(f"--ack-window expects a number of messages >= 1, got {args.ack_window}")
     player = BagPlayer(source, rate=args.rate, loop=args.loop, clock=args.clock is not None,
-                       clock_hz=args.clock or 100.0, remap=remap, wait_for_subscribers_s=args.wait_for_subscribers)
+                       clock_hz=args.clock or 100.0, remap=remap, wait_for_subscribers_s=args.wait_for_subscribers,
+                       ack_window=args.ack_window or ACK_WINDOW)
     executor = SingleThreadedExecutor()
     executor.add_node(player)
     try:
@@ -238,6 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--merge-blocks", type=int, default=1, metavar="N",
                     help="join up to N consecutive SampleBlocks per topic into one message (same samples, fewer "
                          "messages: with --rate 0, ~N x fewer DDS round trips; default 1 = as recorded)")
+    pl.add_argument("--ack-window", type=int, default=None, metavar="N",
+                    help="with --rate 0: messages per topic sent before waiting for every subscriber's "
+                         "acknowledgement (default 200; smaller for slow keep-last subscribers)")
     pl.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                     help="wait up to S seconds for a subscriber on every topic before starting")
 

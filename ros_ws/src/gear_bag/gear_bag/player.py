@@ -2,11 +2,19 @@
 
 Like ``ros2 bag play``: serialized bytes are passed through (no decoding), ``--rate`` scales
 time, ``--clock`` publishes ``/clock`` for ``use_sim_time`` consumers, ``--loop`` repeats. Rate 0
-means as fast as the subscribers take it: reliable publishers and a wait for every subscriber's
-acknowledgement every ``ack_every`` messages (50, below the DAQ subscribers' keep-last depth of 100),
-so nothing is overwritten in a full queue. The CLI gives the player process a Fast DDS profile with a
-2 ms heartbeat for that mode (resources/fastdds_fast_acks.xml): with the default 3 s heartbeat each
-acknowledgement wait took seconds.
+means as fast as the subscribers take it: reliable publishers, and once a topic has ``ack_window``
+messages not yet acknowledged by every subscriber, a wait until all are. The publishers keep
+``ack_window`` + 20 messages (their own depth; a reader's depth is its own), so the writer never
+drops an unacknowledged message. A Fast DDS reader acknowledges ~5 ms after a heartbeat (its
+response delay), so the window sets the rate (3 topics of 256-sample messages, 300 per second of
+data, into an EventsExecutor subscriber in another process): 50 messages over all topics gave 22-25x
+real time, 80 per topic 67-81x, 200 per topic 117-141x, 400 per topic 113-152x (benchmarks/bench_bag.py
+and the same subscriber with --ack-window). An acknowledgement means received, not taken: a keep-last
+subscriber that takes messages more slowly than the player sends them loses some (a
+SingleThreadedExecutor one with depth 100 received 1212-1743 of 3000); KEEP_ALL subscribers
+(gear_stream.qos.DAQ_SUBSCRIBER: gear_diag_node, gear-bag record) lose none. The CLI
+gives the player process a Fast DDS profile with a 2 ms heartbeat for that mode
+(resources/fastdds_fast_acks.xml): with the default 3 s heartbeat each wait took seconds.
 """
 from __future__ import annotations
 
@@ -16,6 +24,7 @@ from dataclasses import dataclass
 
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from gear_bag.recorder import message_class
@@ -25,6 +34,10 @@ from gear_stream.bag import BagMessage, serialize_block
 from gear_stream.blocks import ChannelBlock, continues, join_blocks
 from gear_stream.cdr import CdrError, decode_sample_block
 from gear_stream.codec import time_msg
+
+
+#: --rate 0: messages per topic published before waiting for every subscriber's acknowledgement.
+ACK_WINDOW = 200
 
 
 @dataclass
@@ -51,7 +64,7 @@ class BagPlayer(Node):
         clock_hz: float = 100.0,
         remap: dict[str, str] | None = None,
         wait_for_subscribers_s: float = 0.0,
-        ack_every: int = 50,
+        ack_window: int = ACK_WINDOW,
         node_name: str = "gear_bag_player",
         **node_kwargs: object,
     ) -> None:
@@ -61,7 +74,12 @@ class BagPlayer(Node):
         self.source, self.rate, self.loop = source, rate, loop
         self.remap = dict(remap or {})
         self.wait_for_subscribers_s = wait_for_subscribers_s
-        self.ack_every = ack_every
+        if ack_window < 1:
+            raise ValueError(f"ack_window must be >= 1 message per topic, got {ack_window}")
+        self.ack_window = int(ack_window)
+        self._qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.ack_window + 20,
+                               reliability=qos_mod.DAQ.reliability, durability=qos_mod.DAQ.durability)
+        self._unacked: dict[str, int] = {}
         self._pubs: dict[str, object] = {}
         self._clock_pub = self.create_publisher(Clock, "/clock", qos_mod.profile(topics_mod.CLOCK_QOS)) if clock else None
         self._clock_period_ns = int(1e9 / clock_hz)
@@ -72,8 +90,9 @@ class BagPlayer(Node):
     def _publisher(self, topic: str, msgtype: str):  # noqa: ANN202
         pub = self._pubs.get(topic)
         if pub is None:
-            pub = self.create_publisher(message_class(msgtype), self.remap.get(topic, topic), qos_mod.DAQ)
+            pub = self.create_publisher(message_class(msgtype), self.remap.get(topic, topic), self._qos)
             self._pubs[topic] = pub
+            self._unacked[topic] = 0
         return pub
 
     def _publish_clock(self, t_ns: int) -> None:
@@ -130,11 +149,14 @@ class BagPlayer(Node):
             pub.publish(m.data if isinstance(m.data, bytes) else bytes(m.data))
             self.stats.published += 1
             self.stats.data_s = max(self.stats.data_s, (m.log_time_ns - t_log0) / 1e9)
-            if self.rate == 0 and (n + 1) % self.ack_every == 0:
-                for p in self._pubs.values():
-                    p.wait_for_all_acked(Duration(seconds=5.0))
-                spin(0.0)
-            elif self.rate > 0 and n % 16 == 0:
+            if self.rate == 0:
+                k = self._unacked[m.topic] = self._unacked[m.topic] + 1
+                if k >= self.ack_window:
+                    for t, p in self._pubs.items():
+                        p.wait_for_all_acked(Duration(seconds=5.0))
+                        self._unacked[t] = 0
+                    spin(0.0)
+            elif n % 16 == 0:
                 spin(0.0)
 
 

@@ -2,7 +2,8 @@
 
 Like ``ros2 bag record``: log time is the receive time on the node's clock (so ``use_sim_time``
 works); topics are discovered as they appear (named ones, or ``--all``); each subscription's QoS
-matches what the publishers offer (reliable when they all are). Beyond it: ``custom_data`` gets
+matches what the publishers offer (reliable when they all are; then KEEP_ALL, so nothing queued is
+overwritten while the recorder writes). Beyond it: ``custom_data`` gets
 each SampleBlock topic's sample rate, quantity and unit, and the gearbox ids (namespaces).
 """
 from __future__ import annotations
@@ -77,10 +78,11 @@ class BagRecorder(Node):
         offered = [qos_mod.settings_of(i.qos_profile) for i in infos]
         reliable = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
         depth = max([100] + [int(i.qos_profile.depth) for i in infos])
-        profile = qos_mod.profile(
-            topics_mod.qos_settings(reliability="reliable" if reliable else "best_effort", depth=depth)
-        )
-        return profile, offered
+        settings = topics_mod.qos_settings(reliability="reliable" if reliable else "best_effort", depth=depth)
+        # reliable: KEEP_ALL, so a publisher pacing on acknowledgements (gear-bag play --rate 0) cannot
+        # overwrite messages queued while the recorder writes (see gear_stream.qos.DAQ_SUBSCRIBER)
+        profile = qos_mod.DAQ_SUBSCRIBER if reliable else qos_mod.profile(settings)
+        return profile, offered or [settings]
 
     def _discover(self) -> None:
         if self.failed:
@@ -102,7 +104,7 @@ class BagRecorder(Node):
                 self._skipped.add(name)
                 continue
             profile, offered = self._subscription_qos(name)
-            self.writer.add_topic(name, msgtype, offered or [qos_mod.settings_of(profile)])
+            self.writer.add_topic(name, msgtype, offered)
             self.counts[name] = 0
             self._subs[name] = self.create_subscription(
                 cls, name, lambda data, _n=name, _t=msgtype: self._on_message(_n, _t, data), profile, raw=True

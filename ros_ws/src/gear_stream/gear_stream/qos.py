@@ -32,6 +32,14 @@ def settings_of(p: QoSProfile) -> dict:
 
 
 DAQ = profile(topics.DAQ_QOS)
+#: What the project's own DAQ subscribers use (gear_diag_node, gear-bag record): reliable KEEP_ALL.
+#: DDS acknowledges a message when it is received, not when it is taken, so a publisher pacing on
+#: acknowledgements (gear-bag play --rate 0, gear_sim_node realtime:=false) can run ahead of a
+#: keep-last reader busy with an analysis, and the reader's queue then overwrites samples. A
+#: KEEP_ALL reader keeps them (compatible with any publisher's history; bounded by Fast DDS's
+#: resource limits, beyond which it stops acknowledging and the writer waits).
+DAQ_SUBSCRIBER = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
 HEALTH = profile(topics.HEALTH_QOS)
 DIAGNOSTICS = profile(topics.DIAGNOSTICS_QOS)
 VIEW = profile(topics.VIEW_QOS)
