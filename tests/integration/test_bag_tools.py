@@ -51,10 +51,16 @@ def _record_in_process(ros_context, spinner, path: Path, topic: str, count: int)
 
 
 def test_record_live_stream_then_info(ros_context, spinner, tmp_path):
-    from gear_stream.bag import bag_info
+    from gear_stream.bag import bag_info, read_messages
 
     path = tmp_path / "live"
+    t0 = time.time_ns()
     _record_in_process(ros_context, spinner, path, "/gb1/daq/accel", 300)
+    t1 = time.time_ns()
+    # log time = each message's reception time (system clock), not the time of the batched take
+    logs = [m.log_time_ns for m in read_messages(path)]
+    assert logs == sorted(logs) and len(set(logs)) == 300 and t0 <= logs[0] and logs[-1] <= t1
+    assert logs[-1] - logs[0] >= 0.4e9, "300 messages published 2 ms apart"
     info = bag_info(path)
     (t,) = info["topics"]
     assert t["name"] == "/gb1/daq/accel" and t["message_count"] == 300 and t["samples"] == 300 * CHUNK

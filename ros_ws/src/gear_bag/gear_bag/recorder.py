@@ -5,6 +5,15 @@ works); topics are discovered as they appear (named ones, or ``--all``); each su
 matches what the publishers offer (reliable when they all are; then KEEP_ALL, so nothing queued is
 overwritten while the recorder writes). Beyond it: ``custom_data`` gets
 each SampleBlock topic's sample rate, quantity and unit, and the gearbox ids (namespaces).
+
+The messages are taken in batches every ``take_period_s`` (0.1 s) rather than one executor
+dispatch each: at 300 messages/s the dispatch was most of the recorder's CPU (recorder process,
+benchmarks/bench_bag.py: one dispatch per message 3.5-4.6 %, batches every 20 ms 2.4-3.3 %, every
+0.1 s 1.5-2.0 % of a core). The subscriptions live on a second node that no executor spins, so DDS
+queues the messages (KEEP_ALL) until the take timer fetches them; a SIGKILL loses the queued
+0.1 s besides the unflushed chunk. The log time is the middleware's reception time, as with a
+callback, when the node uses the system clock; with ``use_sim_time`` it is the ROS time at the take
+(up to one period late).
 """
 from __future__ import annotations
 
@@ -21,6 +30,10 @@ from gear_stream.bag import BagError, BagWriter, deserialize_block, typestore
 # Hidden/infrastructure topics that --all leaves out (like `ros2 bag record --all` without --include-hidden-topics,
 # plus the parameter-event and log chatter, which no analysis here reads).
 EXCLUDED_BY_ALL = ("/rosout", "/parameter_events")
+#: Messages are taken from DDS in batches this often [s].
+TAKE_PERIOD_S = 0.1
+#: Most messages taken per topic per take (the executor serves services and discovery in between).
+MAX_TAKE = 5000
 
 
 def message_class(msgtype: str) -> type:
@@ -42,6 +55,8 @@ class BagRecorder(Node):
         Record every topic that appears (except :data:`EXCLUDED_BY_ALL`).
     discovery_period_s:
         How often the ROS graph is scanned for new topics.
+    take_period_s:
+        How often the queued messages are taken and written [s].
     """
 
     def __init__(
@@ -51,10 +66,14 @@ class BagRecorder(Node):
         *,
         all_topics: bool = False,
         discovery_period_s: float = 0.5,
+        take_period_s: float = TAKE_PERIOD_S,
         node_name: str = "gear_bag_recorder",
         **node_kwargs: object,
     ) -> None:
         super().__init__(node_name, **node_kwargs)
+        # the subscriptions' node: never added to an executor, so no dispatch per message
+        self._sink = Node(f"{node_name}_sink", context=self.context, namespace=self.get_namespace(),
+                          start_parameter_services=False, enable_rosout=False)
         self.writer = writer
         self.wanted = {t if t.startswith("/") else "/" + t for t in topics}
         self.all_topics = all_topics
@@ -64,8 +83,10 @@ class BagRecorder(Node):
         self._skipped: set[str] = set()
         self._described: set[str] = set()
         self._gearboxes: set[str] = set()
+        self._closed = False
         self._discover()
         self._timer = self.create_timer(discovery_period_s, self._discover)
+        self._take_timer = self.create_timer(take_period_s, self.take)
 
     # -- discovery -------------------------------------------------------------------------------
     def _wants(self, name: str) -> bool:
@@ -106,17 +127,35 @@ class BagRecorder(Node):
             profile, offered = self._subscription_qos(name)
             self.writer.add_topic(name, msgtype, offered)
             self.counts[name] = 0
-            self._subs[name] = self.create_subscription(
-                cls, name, lambda data, _n=name, _t=msgtype: self._on_message(_n, _t, data), profile, raw=True
-            )
+            self._subs[name] = (self._sink.create_subscription(cls, name, _never_called, profile, raw=True), msgtype)
             self.get_logger().info(f"recording {name} [{msgtype}]")
 
     # -- writing ---------------------------------------------------------------------------------
-    def _on_message(self, name: str, msgtype: str, data: bytes) -> None:
+    def take(self) -> int:
+        """Take and write every queued message (at most MAX_TAKE per topic); returns how many."""
+        clock = self.get_clock()
+        sim_time = clock.ros_time_is_active
+        n = 0
+        for name, (sub, msgtype) in self._subs.items():
+            if self.failed:
+                break
+            with sub.handle:
+                for _ in range(MAX_TAKE):
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    received = info.get("received_timestamp") or 0
+                    self._on_message(name, msgtype, data,
+                                     clock.now().nanoseconds if sim_time or received <= 0 else received)
+                    n += 1
+        return n
+
+    def _on_message(self, name: str, msgtype: str, data: bytes, log_time_ns: int) -> None:
         if self.failed:
             return
         try:
-            self.writer.write_raw(name, data, self.get_clock().now().nanoseconds)
+            self.writer.write_raw(name, data, log_time_ns)
         except BagError as exc:
             self.failed = str(exc)
             self.get_logger().error(f"recording stopped: {exc}")
@@ -140,7 +179,19 @@ class BagRecorder(Node):
             self.writer.set_custom_data("gearbox_ids", ",".join(sorted(self._gearboxes)))
 
     def close(self) -> None:
-        """Stop recording and finalise the bag (metadata.yaml). Idempotent."""
+        """Stop recording, write what is still queued and finalise the bag (metadata.yaml). Idempotent."""
         for timer in list(self.timers):
             self.destroy_timer(timer)
+        if not self._closed:
+            self._closed = True
+            while self.take():
+                pass
         self.writer.close()
+
+    def destroy_node(self) -> None:
+        self._sink.destroy_node()
+        super().destroy_node()
+
+
+def _never_called(_data: bytes) -> None:  # the sink node is not spun: BagRecorder.take() takes
+    raise AssertionError("the recorder's subscriptions are taken by BagRecorder.take()")
