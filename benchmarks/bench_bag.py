@@ -4,10 +4,11 @@
    paced in real time, ``gear-bag record`` in its own process; CPU from /proc/<pid>/stat over the
    steady part of the run (target <= 3 % of one core).
 2. Player throughput at ``--rate 0`` (as fast as the subscriber takes it) into a subscriber in
-   another process (EventsExecutor, keep-last 100 like gear_diag_node's), in data seconds per wall
-   second (target >= 100x), and the messages received; then into a slow subscriber
-   (SingleThreadedExecutor) with keep-last 100 (it loses messages: acknowledged means received, not
-   taken) and KEEP_ALL; with --merge-blocks 10; and publish-only with no subscriber, for comparison.
+   another process, in data seconds per wall second (target >= 100x), and the messages received:
+   EventsExecutor with KEEP_ALL (gear_stream.qos.DAQ_SUBSCRIBER, as gear_diag_node and gear-bag
+   record) and keep-last 100, a slow SingleThreadedExecutor subscriber with both (a keep-last one
+   loses messages: acknowledged means received, not taken); with --merge-blocks 10; and
+   publish-only with no subscriber, for comparison.
 
 Run: ``. ./setup.bash && python benchmarks/bench_bag.py [--seconds 20]``
 """
@@ -205,26 +206,22 @@ def main() -> None:
         play_s = 10.0
         bag = tmp / "play"
         count = make_bag(bag, play_s)
-        speeds, got = [], []
-        for _ in range(args.repeats):
-            s, n = bench_player(bag, count, play_s)
-            speeds.append(s)
-            got.append(n)
-        print(f"PLAYER --rate 0 into a subscriber in another process (EventsExecutor, raw): median "
-              f"{statistics.median(speeds):.1f}x real time (target >= 100x); received {got} of {count}")
-        for label, executor, history in (("SingleThreadedExecutor, keep-last 100", "single", "keep_last"),
-                                         ("SingleThreadedExecutor, KEEP_ALL", "single", "keep_all")):
+        for label, executor, history in (
+                ("EventsExecutor, KEEP_ALL as gear_diag_node and gear-bag record", "events", "keep_all"),
+                ("EventsExecutor, keep-last 100", "events", "keep_last"),
+                ("SingleThreadedExecutor (slow: ~110 us per message), keep-last 100", "single", "keep_last"),
+                ("SingleThreadedExecutor (slow), KEEP_ALL", "single", "keep_all")):
             speeds, got = [], []
             for _ in range(args.repeats):
                 s, n = bench_player(bag, count, play_s, executor=executor, history=history)
                 speeds.append(s)
                 got.append(n)
-            print(f"PLAYER --rate 0 into a slow subscriber ({label}, raw; ~110 us per message): median "
-                  f"{statistics.median(speeds):.1f}x real time; received {got} of {count}")
+            print(f"PLAYER --rate 0 into a subscriber in another process ({label}; raw): median "
+                  f"{statistics.median(speeds):.1f}x real time (target >= 100x); received {got} of {count}", flush=True)
         merge = 10
         speeds, got = [], []
         for _ in range(args.repeats):
-            s, n = bench_player(bag, count // merge, play_s, merge)
+            s, n = bench_player(bag, count // merge, play_s, merge, history="keep_all")
             speeds.append(s)
             got.append(n)
         print(f"PLAYER --rate 0 --merge-blocks {merge} (2560-sample messages, same samples): median "
