@@ -10,8 +10,12 @@ mono8) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, reliable, every
 
 Processing follows the samples' own first_sample and stamps, never a timer: a live stream, a
 replay (use_sim_time) and a faster-than-real-time stream give the verdicts ``gear-diag analyze``
-gives on the same data. Timers only publish /diagnostics and detect stale input. See
-docs/diag-node.md.
+gives on the same data. Timers only publish /diagnostics, detect stale input and fetch the DAQ
+messages: those are taken from DDS in batches (a second node, ``<name>_daq``, holds the
+subscriptions and no executor spins it), every ``TAKE_SLOW_S`` while the current decision window
+is far from complete and every ``TAKE_FAST_S`` from ``TAKE_SLOW_S`` of data before its end until
+it closes. One executor dispatch per message (300 per second per gearbox) was most of the node's
+CPU. See docs/diag-node.md.
 """
 from __future__ import annotations
 
@@ -51,6 +55,13 @@ _LEVEL = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": Dia
 _ARRAY_META = {"accel": ("acceleration", "m/s^2"), "speed": ("angular_velocity", "rad/s"),
                "torque": ("torque", "N.m"), "tacho": ("voltage", "V")}
 _HEADLINE = ("rms", "std", "ser", "shaft_hz", "mesh_hz")
+#: DAQ messages are taken every TAKE_SLOW_S [s], and every TAKE_FAST_S [s] once the current
+#: decision window is within TAKE_SLOW_S (x 1.5) of data of its end or waits for auxiliary data,
+#: so a verdict comes at most ~TAKE_FAST_S later than with a callback per message.
+TAKE_SLOW_S = 0.05
+TAKE_FAST_S = 0.004
+#: Most messages taken per topic per take (the executor serves services and timers in between).
+MAX_TAKE = 2000
 _D = MonitorConfig()
 
 
@@ -214,17 +225,30 @@ class GearDiagNode(Node):
         self.pub_stft = self.create_publisher(StftFrame, topics.STFT, qos.VIEW)
         self.pub_image = self.create_publisher(Image, topics.SPECTROGRAM, qos.VIEW)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS)
-        channels = {"accel": topics.ACCEL, "speed": topics.SPEED, "torque": topics.TORQUE, "tacho": topics.TACHO}
-        self._subs = []
+        # auxiliary channels first: a take then feeds the speed covering a window before the
+        # accelerometer block that completes it
+        channels = {"speed": topics.SPEED, "torque": topics.TORQUE, "tacho": topics.TACHO, "accel": topics.ACCEL}
+        # The subscriptions' node: never added to an executor; _take() fetches its messages. Topic
+        # names are resolved (namespace, remapping) by this node; global arguments are not applied
+        # to the helper (a global __node remap would give both nodes one name).
+        self._daq_node = Node(f"{self.get_name()}_daq", namespace=self.get_namespace(), context=self.context,
+                              use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
+        self._subs: list[tuple[Any, Any]] = []
+        self._accel_end: int | None = None  # accelerometer sample index one past the last received
+        self._accel_fs = 0.0
         for ch, topic in channels.items():
+            name = self.resolve_topic_name(topic)
             if self._p["input_format"] == "float32_multi_array":
                 cb = (lambda m, ch=ch: self._on_array(m, ch))
-                self._subs.append(self.create_subscription(Float32MultiArray, topic, cb, qos.DAQ_SUBSCRIBER))
+                sub = self._daq_node.create_subscription(Float32MultiArray, name, _never_called, qos.DAQ_SUBSCRIBER)
             else:
                 # raw: the CDR bytes, decoded by gear_stream.cdr (rclpy's conversion into Python
                 # message objects was most of the node's CPU at 300 messages/s)
                 cb = (lambda m, ch=ch: self._on_block_cdr(m, ch))
-                self._subs.append(self.create_subscription(SampleBlock, topic, cb, qos.DAQ_SUBSCRIBER, raw=True))
+                sub = self._daq_node.create_subscription(SampleBlock, name, _never_called, qos.DAQ_SUBSCRIBER, raw=True)
+            self._subs.append((sub, cb))
+        self._take_timer = self.create_timer(TAKE_SLOW_S, self._take)
+        self._take_fast_timer = self.create_timer(TAKE_FAST_S, self._take, autostart=False)
         self._diag_timer = self.create_timer(self._p["diagnostics_period_s"], self._heartbeat)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
@@ -281,7 +305,37 @@ class GearDiagNode(Node):
             self.get_logger().info(f"analysis settings changed ({', '.join(sorted(changed & _ANALYSIS))}): monitor restarted")
         return SetParametersResult(successful=True)
 
+    def destroy_node(self) -> None:
+        self._daq_node.destroy_node()
+        super().destroy_node()
+
     # ---- input -----------------------------------------------------------------------------------
+    def take(self) -> int:
+        """Take and process every queued DAQ message (at most MAX_TAKE per topic); returns how many."""
+        n = 0
+        for sub, cb in self._subs:
+            with sub.handle:
+                for _ in range(MAX_TAKE):
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
+                        break
+                    cb(taken[0])
+                    n += 1
+        return n
+
+    def _take(self) -> None:
+        self.take()
+        # poll fast while the current window is about to complete (or waits for auxiliary data)
+        end = self._monitor.next_window_end_sample
+        near = self._monitor.waiting_for_aux or (
+            end is not None and self._accel_end is not None
+            and end - self._accel_end <= 1.5 * TAKE_SLOW_S * self._accel_fs)
+        fast = self._take_fast_timer
+        if near and fast.is_canceled():
+            fast.reset()
+        elif not near and not fast.is_canceled():
+            fast.cancel()
+
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
@@ -291,6 +345,8 @@ class GearDiagNode(Node):
         except (ValueError, TypeError) as exc:  # CdrError or ChannelBlock's checks (rate, first_sample)
             self.tracker.on_event(f"{channel}: unusable SampleBlock ({len(data)} bytes): {exc}: dropped", self._now_s())
             return
+        if channel == "accel":
+            self._accel_end, self._accel_fs = block.end_sample, block.sample_rate
         for ch, b in self._coalescer.add(channel, block):
             self._feed(b, ch)
 
@@ -304,6 +360,8 @@ class GearDiagNode(Node):
         q, unit = _ARRAY_META[channel]
         frame = (self._p["sensor"] or "accel") if channel == "accel" else channel
         block = ChannelBlock(x, first, fs, self._array_base_ns + int(round(first * 1e9 / fs)), q, unit, frame)
+        if channel == "accel":
+            self._accel_end, self._accel_fs = block.end_sample, fs
         self._feed(block, channel)
 
     def _feed(self, block: ChannelBlock, channel: str) -> None:
@@ -476,6 +534,10 @@ class GearDiagNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [s]
         self.pub_diag.publish(arr)
+
+
+def _never_called(_msg: Any) -> None:  # the DAQ node is not spun: GearDiagNode.take() takes
+    raise AssertionError("gear_diag_node's DAQ subscriptions are taken by GearDiagNode.take()")
 
 
 def main(args: list[str] | None = None) -> int:

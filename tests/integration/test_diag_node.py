@@ -291,6 +291,22 @@ def test_chunks_of_one_sample(ros_context, spinner):
     _equal(sink, _core(synthetic_blocks(3.0, chunk=2000, speed=False), speed_source="estimate"))
 
 
+def test_remapped_input_topic(ros_context, spinner):
+    """The DAQ subscriptions (on the node's helper, taken in batches) follow the node's remapping."""
+    from rclpy.parameter import Parameter
+
+    from gear_diag_node.node import GearDiagNode
+
+    node = spinner.add(GearDiagNode(namespace="/gearbox", context=ros_context,
+                                    cli_args=["--ros-args", "-r", "daq/accel:=/elsewhere/daq/accel"],
+                                    parameter_overrides=[Parameter(k, value=v) for k, v in
+                                                         dict(SYN, speed_source="estimate").items()]))
+    sink = Sink(spinner, ros_context)
+    Feeder(spinner, node, namespace="/elsewhere").publish(synthetic_blocks(3.0, chunk=256, speed=False))
+    assert spinner.spin_until(lambda: len(sink.windows()) >= 3, 10.0)
+    assert node.monitor.data_time_s == pytest.approx(3.0)
+
+
 def test_chunks_of_100000_samples(ros_context, spinner):
     ref = list(sim_blocks(8.0, chunk=2560, seed=5))
     node, sink = run_sim(spinner, ros_context, rechunk(ref, 100_000), **SYN)
