@@ -30,6 +30,7 @@ import rclpy.exceptions
 import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -247,8 +248,10 @@ class GearDiagNode(Node):
                 cb = (lambda m, ch=ch: self._on_block_cdr(m, ch))
                 sub = self._daq_node.create_subscription(SampleBlock, name, _never_called, qos.DAQ_SUBSCRIBER, raw=True)
             self._subs.append((sub, cb))
-        self._take_timer = self.create_timer(TAKE_SLOW_S, self._take)
-        self._take_fast_timer = self.create_timer(TAKE_FAST_S, self._take, autostart=False)
+        # steady clock: fetching data must not wait for /clock (use_sim_time)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._take_timer = self.create_timer(TAKE_SLOW_S, self._take, clock=steady)
+        self._take_fast_timer = self.create_timer(TAKE_FAST_S, self._take, clock=steady, autostart=False)
         self._diag_timer = self.create_timer(self._p["diagnostics_period_s"], self._heartbeat)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(

@@ -72,6 +72,47 @@ def test_record_live_stream_then_info(ros_context, spinner, tmp_path):
     assert meta["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
 
 
+def test_record_with_sim_time_logs_the_ros_time_of_reception(ros_context, spinner, tmp_path):
+    """use_sim_time: messages taken in batches still get the /clock time at which each arrived."""
+    import rclpy
+    from gear_msgs.msg import SampleBlock
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from gear_bag.recorder import BagRecorder
+    from gear_stream import qos, topics
+    from gear_stream.bag import BagWriter, read_messages
+    from gear_stream.blocks import ChannelBlock
+    from gear_stream.codec import block_to_msg, time_msg
+
+    path, topic, sim0 = tmp_path / "simtime", "/gb1/daq/accel", 1_000_000_000_000
+    rec = spinner.add(BagRecorder(BagWriter(path), [topic], context=ros_context,
+                                  parameter_overrides=[Parameter("use_sim_time", value=True)]))
+    src = spinner.add(rclpy.create_node("simsrc", context=ros_context))
+    clock = src.create_publisher(Clock, "/clock", qos.profile(topics.CLOCK_QOS))
+    pub = src.create_publisher(SampleBlock, topic, qos.DAQ)
+    assert spinner.spin_until(lambda: pub.get_subscription_count() > 0, 10)
+    w0 = time.monotonic()
+
+    def sim_now() -> int:  # a sim clock at rate 1 from sim0
+        return sim0 + round((time.monotonic() - w0) * 1e9)
+
+    sent = []
+    for i in range(100):
+        clock.publish(Clock(clock=time_msg(sim_now())))
+        spinner.spin_for(0.002)
+        sent.append(sim_now())
+        pub.publish(block_to_msg(ChannelBlock(np.zeros(CHUNK, np.float32), i * CHUNK, FS, sent[-1], "acceleration", "m/s^2")))
+        spinner.spin_for(0.003)
+    assert spinner.spin_until(lambda: rec.counts.get(topic, 0) >= 100, 10)
+    rec.close()
+    logs = [m.log_time_ns for m in read_messages(path)]
+    assert len(logs) == 100 and logs == sorted(logs)
+    # each near its send time on the sim clock, though taken up to 0.1 s later (the lag of the
+    # node's own /clock processing in this one-process test is most of what is left)
+    assert max(abs(a - b) for a, b in zip(logs, sent)) < 50_000_000
+
+
 def test_info_reports_gaps_and_repeats(tmp_path):
     from gear_stream.bag import BagWriter, bag_info
     from gear_stream.blocks import ChannelBlock

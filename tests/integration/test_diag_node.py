@@ -307,6 +307,15 @@ def test_remapped_input_topic(ros_context, spinner):
     assert node.monitor.data_time_s == pytest.approx(3.0)
 
 
+def test_sim_time_without_clock_still_processes_the_data(ros_context, spinner):
+    """Fetching the DAQ messages runs on a steady clock: with use_sim_time and no /clock (yet) the
+    windows are still judged, from the samples' own indices."""
+    node = spinner.add(make_node(ros_context, use_sim_time=True, speed_source="estimate", **SYN))
+    sink = Sink(spinner, ros_context)
+    Feeder(spinner, node).publish(synthetic_blocks(3.0, chunk=256, speed=False))
+    assert spinner.spin_until(lambda: len(sink.windows()) >= 3, 10.0)
+
+
 def test_chunks_of_100000_samples(ros_context, spinner):
     ref = list(sim_blocks(8.0, chunk=2560, seed=5))
     node, sink = run_sim(spinner, ros_context, rechunk(ref, 100_000), **SYN)

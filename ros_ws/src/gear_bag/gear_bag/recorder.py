@@ -12,14 +12,16 @@ benchmarks/bench_bag.py: one dispatch per message 3.5-4.6 %, batches every 20 ms
 0.1 s 1.5-2.0 % of a core). The subscriptions live on a second node that no executor spins, so DDS
 queues the messages (KEEP_ALL) until the take timer fetches them; a SIGKILL loses the queued
 0.1 s besides the unflushed chunk. The log time is the middleware's reception time, as with a
-callback, when the node uses the system clock; with ``use_sim_time`` it is the ROS time at the take
-(up to one period late).
+callback, when the node uses the system clock; with ``use_sim_time`` it is that reception time on
+the ROS clock, interpolated between the (system, ROS) times of two takes.
 """
 from __future__ import annotations
 
 import importlib
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -84,9 +86,12 @@ class BagRecorder(Node):
         self._described: set[str] = set()
         self._gearboxes: set[str] = set()
         self._closed = False
+        self._last_take: tuple[int, int] | None = None  # (system, ROS) time of the last take [ns], use_sim_time
         self._discover()
-        self._timer = self.create_timer(discovery_period_s, self._discover)
-        self._take_timer = self.create_timer(take_period_s, self.take)
+        # steady clock: with use_sim_time the node's clock stands still until /clock arrives
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(discovery_period_s, self._discover, clock=steady)
+        self._take_timer = self.create_timer(take_period_s, self.take, clock=steady)
 
     # -- discovery -------------------------------------------------------------------------------
     def _wants(self, name: str) -> bool:
@@ -134,7 +139,7 @@ class BagRecorder(Node):
     def take(self) -> int:
         """Take and write every queued message (at most MAX_TAKE per topic); returns how many."""
         clock = self.get_clock()
-        sim_time = clock.ros_time_is_active
+        to_log_time = self._sim_time_of_reception() if clock.ros_time_is_active else None
         n = 0
         for name, (sub, msgtype) in self._subs.items():
             if self.failed:
@@ -146,10 +151,34 @@ class BagRecorder(Node):
                         break
                     data, info = taken
                     received = info.get("received_timestamp") or 0
-                    self._on_message(name, msgtype, data,
-                                     clock.now().nanoseconds if sim_time or received <= 0 else received)
+                    if received <= 0:  # an rmw that does not stamp receptions: the time of the take
+                        log_ns = clock.now().nanoseconds
+                    else:
+                        log_ns = received if to_log_time is None else to_log_time(received)
+                    self._on_message(name, msgtype, data, log_ns)
                     n += 1
         return n
+
+    def _sim_time_of_reception(self) -> Callable[[int], int]:
+        """use_sim_time: system reception time [ns] -> ROS time [ns], interpolated between the
+        (system, ROS) times of the previous take and this one (a paused sim clock stays paused, a
+        fast one is followed); receptions before the previous take get its ROS time, and at the first
+        take after /clock started the sim clock is assumed to have run at rate 1."""
+        now_sys, now_ros = time.time_ns(), self.get_clock().now().nanoseconds
+        prev_sys, prev_ros = self._last_take or (now_sys, 0)
+        self._last_take = (now_sys, now_ros)
+        span = now_sys - prev_sys
+
+        def to_ros(received_ns: int) -> int:
+            if received_ns >= now_sys:
+                return now_ros
+            if prev_ros <= 0 or span <= 0:  # no earlier take on a running sim clock: assume rate 1
+                return now_ros - (now_sys - received_ns)
+            if received_ns <= prev_sys:
+                return prev_ros
+            return prev_ros + (now_ros - prev_ros) * (received_ns - prev_sys) // span
+
+        return to_ros
 
     def _on_message(self, name: str, msgtype: str, data: bytes, log_time_ns: int) -> None:
         if self.failed:
