@@ -42,6 +42,7 @@ from gear_stream import qos, topics
 from gear_stream.blocks import ChannelBlock
 from gear_stream.cdr import decode_sample_block
 from gear_stream.codec import time_msg
+from gear_stream.take import BatchTaker
 
 from gear_diag_node.core import Baseline, Monitor, MonitorConfig, WindowResult, config_from_dict
 from gear_diag_node.core.coalesce import BlockCoalescer
@@ -62,7 +63,7 @@ _HEADLINE = ("rms", "std", "ser", "shaft_hz", "mesh_hz")
 TAKE_SLOW_S = 0.05
 TAKE_FAST_S = 0.004
 #: Most messages taken per topic per take (the executor serves services and timers in between).
-MAX_TAKE = 2000
+MAX_TAKE = 1000
 _D = MonitorConfig()
 
 
@@ -234,7 +235,8 @@ class GearDiagNode(Node):
         # to the helper (a global __node remap would give both nodes one name).
         self._daq_node = Node(f"{self.get_name()}_daq", namespace=self.get_namespace(), context=self.context,
                               use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
-        self._subs: list[tuple[Any, Any]] = []
+        self._taker = BatchTaker(MAX_TAKE)
+        self._on_message: dict[str, Any] = {}
         self._accel_end: int | None = None  # accelerometer sample index one past the last received
         self._accel_fs = 0.0
         for ch, topic in channels.items():
@@ -247,7 +249,8 @@ class GearDiagNode(Node):
                 # message objects was most of the node's CPU at 300 messages/s)
                 cb = (lambda m, ch=ch: self._on_block_cdr(m, ch))
                 sub = self._daq_node.create_subscription(SampleBlock, name, _never_called, qos.DAQ_SUBSCRIBER, raw=True)
-            self._subs.append((sub, cb))
+            self._taker.add(sub, ch)
+            self._on_message[ch] = cb
         # steady clock: fetching data must not wait for /clock (use_sim_time)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._take_timer = self.create_timer(TAKE_SLOW_S, self._take, clock=steady)
@@ -314,17 +317,11 @@ class GearDiagNode(Node):
 
     # ---- input -----------------------------------------------------------------------------------
     def take(self) -> int:
-        """Take and process every queued DAQ message (at most MAX_TAKE per topic); returns how many."""
-        n = 0
-        for sub, cb in self._subs:
-            with sub.handle:
-                for _ in range(MAX_TAKE):
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                    if taken is None:
-                        break
-                    cb(taken[0])
-                    n += 1
-        return n
+        """Take and process the queued DAQ messages in arrival order (gear_stream.take); returns how many."""
+        batch = self._taker.take()
+        for _, ch, msg in batch:
+            self._on_message[ch](msg)
+        return len(batch)
 
     def _take(self) -> None:
         self.take()

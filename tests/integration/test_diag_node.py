@@ -461,6 +461,16 @@ def _pythonpath() -> str:
 
 
 # ---- separate OS processes -----------------------------------------------------------------------------
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGINT, then SIGKILL after 10 s."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def test_node_executable_in_its_own_process(ros_context, spinner):
     import rclpy
     from gear_msgs.msg import SampleBlock
@@ -485,9 +495,31 @@ def test_node_executable_in_its_own_process(ros_context, spinner):
         assert sink.windows()[-1].baseline_source == "online" and sink.windows()[-1].gearbox_id == "gbx"
         assert spinner.spin_until(lambda: any(d.status[0].hardware_id == "gbx" for d in sink.diag), 5.0)
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        _stop(proc)
+
+
+def test_bag_played_as_fast_as_possible_into_the_node_process_gives_the_offline_verdicts(ros_context, spinner, tmp_path):
+    """`gear-bag play --rate 0` runs far ahead of the node's analysis (every DAQ queue fills at
+    once): the node, in its own process, still judges every window exactly as `gear-diag analyze`."""
+    bag = tmp_path / "ecc"
+    subprocess.run([sys.executable, "-m", "gear_sim_node.cli", "run", "--duration", "30", "--fault", "eccentricity",
+                    "--fault-onset", "22", "--out", str(bag), "--no-progress", "--no-truth"], check=True,
+                   capture_output=True)
+    offline = [json.loads(line) for line in subprocess.run(
+        ["gear-diag", "analyze", str(bag), "--json"], check=True, capture_output=True, text=True).stdout.splitlines()]
+    assert len(offline) == 30 and offline[-1]["state"] == "FAULT"
+    proc = subprocess.Popen(["gear_diag_node", "--ros-args", "-p", "stale_timeout_s:=30.0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        sink = Sink(spinner, ros_context)
+        play = subprocess.Popen(["gear-bag", "play", str(bag), "--rate", "0", "--wait-for-subscribers", "20"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        assert spinner.spin_until(lambda: len(sink.windows()) >= 30 or play.poll() not in (None, 0), 60.0)
+        assert play.wait(30) == 0, play.stderr.read()
+        assert spinner.spin_until(lambda: len(sink.windows()) >= 30, 10.0)
+        live = [(t_start(m), STATES[m.state], sorted(m.faults)) for m in sink.windows()]
+        want = [(o["t_start"], o["state"], sorted(f["label"] for f in o["faults"])) for o in offline]
+        assert live == want
+    finally:
+        _stop(proc)
+    assert "channel stopped" not in proc.stderr.read()

@@ -28,6 +28,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from gear_stream import qos as qos_mod
 from gear_stream import topics as topics_mod
 from gear_stream.bag import BagError, BagWriter, deserialize_block, typestore
+from gear_stream.take import BatchTaker
 
 # Hidden/infrastructure topics that --all leaves out (like `ros2 bag record --all` without --include-hidden-topics,
 # plus the parameter-event and log chatter, which no analysis here reads).
@@ -82,6 +83,8 @@ class BagRecorder(Node):
         self.counts: dict[str, int] = {}
         self.failed: str | None = None
         self._subs: dict[str, object] = {}
+        self._types: dict[str, str] = {}
+        self._taker = BatchTaker(MAX_TAKE)
         self._skipped: set[str] = set()
         self._described: set[str] = set()
         self._gearboxes: set[str] = set()
@@ -132,32 +135,23 @@ class BagRecorder(Node):
             profile, offered = self._subscription_qos(name)
             self.writer.add_topic(name, msgtype, offered)
             self.counts[name] = 0
-            self._subs[name] = (self._sink.create_subscription(cls, name, _never_called, profile, raw=True), msgtype)
+            self._subs[name] = self._sink.create_subscription(cls, name, _never_called, profile, raw=True)
+            self._types[name] = msgtype
+            self._taker.add(self._subs[name], name)
             self.get_logger().info(f"recording {name} [{msgtype}]")
 
     # -- writing ---------------------------------------------------------------------------------
-    def take(self) -> int:
-        """Take and write every queued message (at most MAX_TAKE per topic); returns how many."""
+    def take(self, final: bool = False) -> int:
+        """Take and write the queued messages in arrival order (gear_stream.take); returns how many.
+        ``final``: everything queued, also what arrived in the last few ms."""
         clock = self.get_clock()
         to_log_time = self._sim_time_of_reception() if clock.ros_time_is_active else None
-        n = 0
-        for name, (sub, msgtype) in self._subs.items():
+        batch = self._taker.take(final)
+        for received, name, data in batch:
             if self.failed:
                 break
-            with sub.handle:
-                for _ in range(MAX_TAKE):
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        break
-                    data, info = taken
-                    received = info.get("received_timestamp") or 0
-                    if received <= 0:  # an rmw that does not stamp receptions: the time of the take
-                        log_ns = clock.now().nanoseconds
-                    else:
-                        log_ns = received if to_log_time is None else to_log_time(received)
-                    self._on_message(name, msgtype, data, log_ns)
-                    n += 1
-        return n
+            self._on_message(name, self._types[name], data, received if to_log_time is None else to_log_time(received))
+        return len(batch)
 
     def _sim_time_of_reception(self) -> Callable[[int], int]:
         """use_sim_time: system reception time [ns] -> ROS time [ns], interpolated between the
@@ -213,7 +207,7 @@ class BagRecorder(Node):
             self.destroy_timer(timer)
         if not self._closed:
             self._closed = True
-            while self.take():
+            while self.take(final=True):
                 pass
         self.writer.close()
 

@@ -1,0 +1,84 @@
+"""Batched takes: the messages of several subscriptions fetched without one executor dispatch each,
+handed on in the order they arrived.
+
+At 300 messages per second per gearbox, waking an executor for every message was most of a
+subscriber's CPU (gear-bag record: 3.5-4.6 % of a core against 1.4-1.9 % in batches every 0.1 s;
+gear_diag_node: 5.3 % against 3.1-3.5 %). A :class:`BatchTaker` holds subscriptions of a node that
+no executor spins (DDS queues their messages: subscribe KEEP_ALL, ``gear_stream.qos.DAQ_SUBSCRIBER``)
+and a timer calls :meth:`BatchTaker.take`.
+
+Order across topics: a batch ends at a cut time (the start of the take, less ``CUT_MARGIN_NS``);
+what arrived later, or beyond a topic's ``max_per_topic``, waits for the next take. Within a batch
+the messages are sorted by the middleware's reception time, so a consumer sees them in the order
+one dispatch per message would have given (a replay running ahead fills every queue at once: the
+accelerometer must not be handed on seconds of data ahead of the speed channel).
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Hashable
+from typing import Any
+
+#: Receptions within this much of the take's start wait for the next take [ns]: a message stamped
+#: just before the cut may not be takeable yet.
+CUT_MARGIN_NS = 2_000_000
+#: A reception stamp this far ahead of the cut means the system clock stepped back [ns].
+CLOCK_STEP_NS = 1_000_000_000
+
+
+class BatchTaker:
+    """Takes the queued messages of its subscriptions in arrival order (see the module docstring)."""
+
+    def __init__(self, max_per_topic: int = 2000) -> None:
+        if max_per_topic < 1:
+            raise ValueError(f"max_per_topic must be >= 1, got {max_per_topic}")
+        self.max_per_topic = int(max_per_topic)
+        self._subs: list[tuple[Any, Hashable]] = []
+        self._carry: dict[Hashable, list[tuple[int, Any]]] = {}  # taken, arrived after the cut
+
+    def add(self, subscription: Any, key: Hashable) -> None:
+        """Take from ``subscription`` (an rclpy Subscription); its messages come with ``key``."""
+        self._subs.append((subscription, key))
+
+    @property
+    def keys(self) -> list[Hashable]:
+        return [k for _, k in self._subs]
+
+    def take(self, final: bool = False) -> list[tuple[int, Hashable, Any]]:
+        """``(reception time [ns, system clock], key, message)`` of everything that arrived before
+        the cut, oldest first (``message``: bytes for raw subscriptions). ``final``: no cut (all
+        that is queued and carried, up to ``max_per_topic`` per topic; call until it returns [])."""
+        cut = (1 << 62) if final else time.time_ns() - CUT_MARGIN_NS
+        got: list[tuple[Hashable, list[tuple[int, Any]]]] = []
+        for sub, key in self._subs:
+            items = self._carry.pop(key, [])
+            if items and items[0][0] > cut + CLOCK_STEP_NS:  # the clock stepped back since
+                items = [(cut, m) for _, m in items]
+            if not items or items[-1][0] <= cut:
+                with sub.handle:
+                    while len(items) < self.max_per_topic:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                        if taken is None:
+                            break
+                        msg, info = taken
+                        # an rmw without reception stamps, or a stamp more than a second
+                        # ahead (the system clock stepped back): in the order taken, at the cut
+                        received = int(info.get("received_timestamp") or 0)
+                        if received <= 0 or received > cut + CLOCK_STEP_NS:
+                            received = cut
+                        items.append((received, msg))
+                        if received > cut:
+                            break
+            if len(items) >= self.max_per_topic:
+                cut = min(cut, items[-1][0])  # the rest of this topic is not taken yet
+            got.append((key, items))
+        out: list[tuple[int, int, Hashable, Any]] = []
+        for order, (key, items) in enumerate(got):
+            k = 0
+            while k < len(items) and items[k][0] <= cut:
+                k += 1
+            out += [(r, order, key, msg) for r, msg in items[:k]]
+            if k < len(items):
+                self._carry[key] = items[k:]
+        out.sort(key=lambda e: (e[0], e[1]))
+        return [(r, key, msg) for r, _, key, msg in out]
