@@ -9,7 +9,7 @@ each SampleBlock topic's sample rate, quantity and unit, and the gearbox ids (na
 The messages are taken in batches every ``take_period_s`` (0.1 s) rather than one executor
 dispatch each: at 300 messages/s the dispatch was most of the recorder's CPU (recorder process,
 benchmarks/bench_bag.py: one dispatch per message 3.5-4.6 %, batches every 20 ms 2.4-3.3 %, every
-0.1 s 1.5-2.0 % of a core). The subscriptions live on a second node that no executor spins, so DDS
+0.1 s 1.4-2.0 % of a core; gear_stream.take hands each batch on in arrival order). The subscriptions live on a second node that no executor spins, so DDS
 queues the messages (KEEP_ALL) until the take timer fetches them; a SIGKILL loses the queued
 0.1 s besides the unflushed chunk. The log time is the middleware's reception time, as with a
 callback, when the node uses the system clock; with ``use_sim_time`` it is that reception time on
