@@ -11,7 +11,8 @@ data, into an EventsExecutor subscriber in another process): 50 messages over al
 real time, 80 per topic 67-81x, 200 per topic 117-141x, 400 per topic 113-152x (benchmarks/bench_bag.py
 and the same subscriber with --ack-window). An acknowledgement means received, not taken: a keep-last
 subscriber that takes messages more slowly than the player sends them loses some (a
-SingleThreadedExecutor one with depth 100 received 1212-1743 of 3000); KEEP_ALL subscribers
+SingleThreadedExecutor one with depth 100 received 1124-2041 of 3000; with ack_window 40 all at
+45-51x, with 16 all at 19-20x); KEEP_ALL subscribers
 (gear_stream.qos.DAQ_SUBSCRIBER: gear_diag_node, gear-bag record) lose none. The CLI
 gives the player process a Fast DDS profile with a 2 ms heartbeat for that mode
 (resources/fastdds_fast_acks.xml): with the default 3 s heartbeat each wait took seconds.
