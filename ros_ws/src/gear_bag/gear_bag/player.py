@@ -154,11 +154,23 @@ class BagPlayer(Node):
                 k = self._unacked[m.topic] = self._unacked[m.topic] + 1
                 if k >= self.ack_window:
                     for t, p in self._pubs.items():
-                        p.wait_for_all_acked(Duration(seconds=5.0))
+                        self._wait_acked(t, p, spin)
                         self._unacked[t] = 0
                     spin(0.0)
             elif n % 16 == 0:
                 spin(0.0)
+
+
+    def _wait_acked(self, topic: str, pub, spin: Callable[[float], None]) -> None:  # noqa: ANN001
+        """Wait until every subscriber of ``pub`` acknowledged all (as long as it takes: a slow
+        KEEP_ALL subscriber paces the player; a subscriber that leaves no longer counts)."""
+        t0 = time.monotonic()
+        warned = False
+        while not self.stopped and not pub.wait_for_all_acked(Duration(seconds=0.5)):
+            spin(0.0)
+            if not warned and time.monotonic() - t0 > 5.0:
+                warned = True
+                self.get_logger().warning(f"{topic}: a subscriber has not acknowledged for 5 s; waiting for it")
 
 
 def _chain(head: list[BagMessage], rest: Iterator[BagMessage]) -> Iterator[BagMessage]:
