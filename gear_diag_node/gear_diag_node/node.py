@@ -235,7 +235,7 @@ class GearDiagNode(Node):
         # to the helper (a global __node remap would give both nodes one name).
         self._daq_node = Node(f"{self.get_name()}_daq", namespace=self.get_namespace(), context=self.context,
                               use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
-        self._taker = BatchTaker(MAX_TAKE)
+        self._taker = BatchTaker(MAX_TAKE, on_error=self._on_take_error)
         self._on_message: dict[str, Any] = {}
         self._accel_end: int | None = None  # accelerometer sample index one past the last received
         self._accel_fs = 0.0
@@ -320,8 +320,15 @@ class GearDiagNode(Node):
         """Take and process the queued DAQ messages in arrival order (gear_stream.take); returns how many."""
         batch = self._taker.take()
         for _, ch, msg in batch:
-            self._on_message[ch](msg)
+            try:
+                self._on_message[ch](msg)
+            except Exception as exc:  # noqa: BLE001 - one bad message must never stop the node
+                self._on_take_error(ch, exc)
         return len(batch)
+
+    def _on_take_error(self, channel: str, exc: Exception) -> None:
+        self.tracker.on_event(f"{channel}: unusable message: {type(exc).__name__}: {exc}: dropped", self._now_s())
+        self.get_logger().error(f"{channel}: unusable message: {type(exc).__name__}: {exc}", throttle_duration_sec=5.0)
 
     def _take(self) -> None:
         self.take()

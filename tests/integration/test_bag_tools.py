@@ -113,6 +113,25 @@ def test_record_with_sim_time_logs_the_ros_time_of_reception(ros_context, spinne
     assert max(abs(a - b) for a, b in zip(logs, sent)) < 50_000_000
 
 
+def test_record_with_sim_time_before_any_clock_logs_time_zero(ros_context, spinner, tmp_path):
+    """use_sim_time and no /clock (yet): ROS time is 0, as rclpy gives it; the bag is finalised."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from gear_bag.recorder import BagRecorder
+    from gear_stream.bag import BagWriter, read_messages
+
+    path, topic = tmp_path / "noclock", "/gb1/daq/accel"
+    rec = spinner.add(BagRecorder(BagWriter(path), [topic], context=ros_context,
+                                  parameter_overrides=[Parameter("use_sim_time", value=True)]))
+    src = spinner.add(rclpy.create_node("noclock_src", context=ros_context))
+    _publish_blocks(spinner, src, topic, 20, period_s=0.005)
+    assert spinner.spin_until(lambda: rec.counts.get(topic, 0) >= 20, 10)
+    rec.close()
+    assert (path / "metadata.yaml").exists()
+    assert [m.log_time_ns for m in read_messages(path)] == [0] * 20
+
+
 def test_info_reports_gaps_and_repeats(tmp_path):
     from gear_stream.bag import BagWriter, bag_info
     from gear_stream.blocks import ChannelBlock

@@ -81,18 +81,82 @@ def test_a_topic_capped_per_take_holds_back_the_later_messages_of_the_others(ros
     sink.destroy_node()
 
 
-def test_final_take_returns_what_arrived_just_now(ros_context, spinner):
-    """A normal take leaves the last CUT_MARGIN_NS of arrivals for the next one; final=True (the
-    recorder's close) takes everything."""
-    from gear_stream.take import BatchTaker
-
+def test_take_until_a_given_time_returns_what_arrived_just_before(ros_context, spinner):
+    """A normal take leaves the last CUT_MARGIN_NS of arrivals for the next one; until_ns (the
+    recorder's close) takes what arrived up to that time."""
     sink, taker, pubs = _setup(ros_context, spinner, n_topics=2)
     order = _publish_interleaved(pubs, 5)
+    time.sleep(0.02)
+    until = time.time_ns()
     got: list[tuple[int, int]] = []
     t0 = time.monotonic()
     while len(got) < len(order) and time.monotonic() - t0 < 5.0:
-        got += _firsts(taker.take(final=True))
+        got += _firsts(taker.take(until_ns=until))
     assert got == order
-    with pytest.raises(ValueError, match="max_per_topic"):
-        BatchTaker(0)
+    assert taker.take(until_ns=until) == []
     sink.destroy_node()
+
+
+# ---- ROS-free: the merge logic on scripted subscriptions -----------------------------------------
+class _Handle:
+    def __init__(self, script):  # noqa: ANN001 - [(message, reception stamp) or an Exception]
+        self.script = list(script)
+
+    def __enter__(self):  # noqa: ANN204
+        return self
+
+    def __exit__(self, *exc) -> None:  # noqa: ANN002
+        return None
+
+    def take_message(self, _type, _raw):  # noqa: ANN001, ANN201
+        if not self.script:
+            return None
+        item = self.script.pop(0)
+        if isinstance(item, Exception):
+            raise item
+        return item[0], {"received_timestamp": item[1]}
+
+
+class _Sub:
+    msg_type, raw = object, True
+
+    def __init__(self, script) -> None:  # noqa: ANN001
+        self.handle = _Handle(script)
+
+
+def _scripted(scripts, max_per_topic=1000, on_error=None):  # noqa: ANN001, ANN202
+    from gear_stream.take import BatchTaker
+
+    t = BatchTaker(max_per_topic, on_error=on_error)
+    subs = [_Sub(sc) for sc in scripts]
+    for k, sub in enumerate(subs):
+        t.add(sub, k)
+    return t, subs
+
+
+def test_a_late_stamp_in_a_topic_keeps_the_topic_order():
+    """A resent message arrives with a later stamp than those after it: the topic keeps its order."""
+    t0 = time.time_ns() - 10**9
+    taker, _ = _scripted([[("a0", t0 + 1000), ("a1", t0 + 1), ("a2", t0 + 2)], [("b0", t0 + 500)]])
+    assert [m for _, _, m in taker.take()] == ["b0", "a0", "a1", "a2"]
+
+
+def test_a_capped_topic_with_a_late_stamp_does_not_stall():
+    t0 = time.time_ns() - 10**9
+    taker, _ = _scripted([[("a0", t0 + 1000), ("a1", t0 + 1), ("a2", t0 + 2), ("a3", t0 + 3)],
+                          [("b0", t0 + 5), ("b1", t0 + 2000)]], max_per_topic=2)
+    got = []
+    for _ in range(5):
+        got += [m for _, _, m in taker.take()]
+    assert got == ["b0", "a0", "a1", "a2", "a3", "b1"]
+
+
+def test_unusable_messages_and_missing_stamps():
+    errors = []
+    taker, _ = _scripted([[("a0", 0), ValueError("bad CDR"), ("a1", 0)]], on_error=lambda k, e: errors.append((k, str(e))))
+    before = time.time_ns()
+    batch = taker.take(until_ns=before + 10**9)
+    assert [m for _, _, m in batch] == ["a0", "a1"] and errors == [(0, "bad CDR")]
+    assert all(before <= r <= time.time_ns() for r, _, _ in batch), "no reception stamp: the time of the take"
+    with pytest.raises(ValueError, match="max_per_topic"):
+        __import__("gear_stream.take", fromlist=["BatchTaker"]).BatchTaker(0)

@@ -128,8 +128,11 @@ class BagPlayer(Node):
             self.stats.loops += 1
             if not self.loop:
                 break
-        for pub in self._pubs.values():  # let reliable subscribers fetch the tail
-            pub.wait_for_all_acked(Duration(seconds=2.0))
+        for topic, pub in self._pubs.items():  # let reliable subscribers fetch the tail
+            if self.rate == 0:
+                self._wait_acked(topic, pub, spin)
+            else:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
         self.stats.wall_s = time.monotonic() - wall0
         return self.stats
 

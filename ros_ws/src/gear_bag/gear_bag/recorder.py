@@ -75,8 +75,9 @@ class BagRecorder(Node):
     ) -> None:
         super().__init__(node_name, **node_kwargs)
         # the subscriptions' node: never added to an executor, so no dispatch per message
+        # (topics are absolute; no global arguments: a global __node remap would name both nodes alike)
         self._sink = Node(f"{node_name}_sink", context=self.context, namespace=self.get_namespace(),
-                          start_parameter_services=False, enable_rosout=False)
+                          use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
         self.writer = writer
         self.wanted = {t if t.startswith("/") else "/" + t for t in topics}
         self.all_topics = all_topics
@@ -110,7 +111,8 @@ class BagRecorder(Node):
         settings = topics_mod.qos_settings(reliability="reliable" if reliable else "best_effort", depth=depth)
         # reliable: KEEP_ALL, so a publisher pacing on acknowledgements (gear-bag play --rate 0) cannot
         # overwrite messages queued while the recorder writes (see gear_stream.qos.DAQ_SUBSCRIBER)
-        profile = qos_mod.DAQ_SUBSCRIBER if reliable else qos_mod.profile(settings)
+        # best effort: a queue for 1 s at 1000 msg/s (the takes come every 0.1 s)
+        profile = qos_mod.DAQ_SUBSCRIBER if reliable else qos_mod.profile(dict(settings, depth=max(depth, 1000)))
         return profile, offered or [settings]
 
     def _discover(self) -> None:
@@ -141,16 +143,21 @@ class BagRecorder(Node):
             self.get_logger().info(f"recording {name} [{msgtype}]")
 
     # -- writing ---------------------------------------------------------------------------------
-    def take(self, final: bool = False) -> int:
+    def take(self, until_ns: int | None = None) -> int:
         """Take and write the queued messages in arrival order (gear_stream.take); returns how many.
-        ``final``: everything queued, also what arrived in the last few ms."""
+        ``until_ns``: what arrived up to then [ns, system clock], also the last few ms."""
         clock = self.get_clock()
         to_log_time = self._sim_time_of_reception() if clock.ros_time_is_active else None
-        batch = self._taker.take(final)
+        batch = self._taker.take(until_ns)
         for received, name, data in batch:
             if self.failed:
                 break
-            self._on_message(name, self._types[name], data, received if to_log_time is None else to_log_time(received))
+            log_ns = max(0, received if to_log_time is None else to_log_time(received))
+            try:
+                self._on_message(name, self._types[name], data, log_ns)
+            except Exception as exc:  # noqa: BLE001 - a message that cannot be written is skipped, not fatal
+                self.get_logger().error(f"{name}: message not recorded: {type(exc).__name__}: {exc}",
+                                        throttle_duration_sec=5.0)
         return len(batch)
 
     def _sim_time_of_reception(self) -> Callable[[int], int]:
@@ -166,8 +173,10 @@ class BagRecorder(Node):
         def to_ros(received_ns: int) -> int:
             if received_ns >= now_sys:
                 return now_ros
+            if now_ros <= 0:  # no /clock yet: ROS time 0, as rclpy gives it
+                return 0
             if prev_ros <= 0 or span <= 0:  # no earlier take on a running sim clock: assume rate 1
-                return now_ros - (now_sys - received_ns)
+                return max(0, now_ros - (now_sys - received_ns))
             if received_ns <= prev_sys:
                 return prev_ros
             return prev_ros + (now_ros - prev_ros) * (received_ns - prev_sys) // span
@@ -207,7 +216,8 @@ class BagRecorder(Node):
             self.destroy_timer(timer)
         if not self._closed:
             self._closed = True
-            while self.take(final=True):
+            t_close = time.time_ns()  # what arrived before the stop, not what a flood adds meanwhile
+            while not self.failed and self.take(until_ns=t_close):  # ends: each take hands on some of a finite queue
                 pass
         self.writer.close()
 

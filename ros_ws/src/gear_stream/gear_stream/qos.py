@@ -37,7 +37,8 @@ DAQ = profile(topics.DAQ_QOS)
 #: acknowledgements (gear-bag play --rate 0, gear_sim_node realtime:=false) can run ahead of a
 #: keep-last reader busy with an analysis, and the reader's queue then overwrites samples. A
 #: KEEP_ALL reader keeps them (compatible with any publisher's history; bounded by Fast DDS's
-#: resource limits, beyond which it stops acknowledging and the writer waits).
+#: resource limits, beyond which it stops acknowledging: a publisher pacing on acknowledgements
+#: then waits, a keep-last writer running in real time overwrites its oldest unacknowledged).
 DAQ_SUBSCRIBER = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
 HEALTH = profile(topics.HEALTH_QOS)

@@ -9,14 +9,15 @@ and a timer calls :meth:`BatchTaker.take`.
 
 Order across topics: a batch ends at a cut time (the start of the take, less ``CUT_MARGIN_NS``);
 what arrived later, or beyond a topic's ``max_per_topic``, waits for the next take. Within a batch
-the messages are sorted by the middleware's reception time, so a consumer sees them in the order
-one dispatch per message would have given (a replay running ahead fills every queue at once: the
-accelerometer must not be handed on seconds of data ahead of the speed channel).
+the messages are sorted by the middleware's reception time (made non-decreasing per topic, so a
+topic's own order is kept), which is the order one dispatch per message would have given (a replay
+running ahead fills every queue at once: the accelerometer must not be handed on seconds of data
+ahead of the speed channel).
 """
 from __future__ import annotations
 
 import time
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable
 from typing import Any
 
 #: Receptions within this much of the take's start wait for the next take [ns]: a message stamped
@@ -27,14 +28,21 @@ CLOCK_STEP_NS = 1_000_000_000
 
 
 class BatchTaker:
-    """Takes the queued messages of its subscriptions in arrival order (see the module docstring)."""
+    """Takes the queued messages of its subscriptions in arrival order (see the module docstring).
 
-    def __init__(self, max_per_topic: int = 2000) -> None:
+    ``on_error(key, exc)`` hears of a message that rclpy could not take (e.g. one that does not
+    deserialise); it is skipped and the take goes on.
+    """
+
+    def __init__(self, max_per_topic: int = 2000,
+                 on_error: Callable[[Hashable, Exception], None] | None = None) -> None:
         if max_per_topic < 1:
             raise ValueError(f"max_per_topic must be >= 1, got {max_per_topic}")
         self.max_per_topic = int(max_per_topic)
+        self.on_error = on_error
         self._subs: list[tuple[Any, Hashable]] = []
         self._carry: dict[Hashable, list[tuple[int, Any]]] = {}  # taken, arrived after the cut
+        self._last: dict[Hashable, int] = {}  # per topic, the last stamp given [ns]
 
     def add(self, subscription: Any, key: Hashable) -> None:
         """Take from ``subscription`` (an rclpy Subscription); its messages come with ``key``."""
@@ -44,31 +52,52 @@ class BatchTaker:
     def keys(self) -> list[Hashable]:
         return [k for _, k in self._subs]
 
-    def take(self, final: bool = False) -> list[tuple[int, Hashable, Any]]:
-        """``(reception time [ns, system clock], key, message)`` of everything that arrived before
-        the cut, oldest first (``message``: bytes for raw subscriptions). ``final``: no cut (all
-        that is queued and carried, up to ``max_per_topic`` per topic; call until it returns [])."""
-        cut = (1 << 62) if final else time.time_ns() - CUT_MARGIN_NS
+    @property
+    def carried(self) -> int:
+        """Messages taken but held back for a later take."""
+        return sum(len(v) for v in self._carry.values())
+
+    def take(self, until_ns: int | None = None) -> list[tuple[int, Hashable, Any]]:
+        """``(reception time [ns, system clock], key, message)`` of what arrived up to the cut,
+        oldest first (``message``: bytes for raw subscriptions). The cut is ``until_ns`` if given
+        (a recorder closing: what arrived before it decided to stop; call until it returns []),
+        else now less ``CUT_MARGIN_NS``.
+
+        Stamps are made non-decreasing per topic (DDS hands a topic's messages on in order, but a
+        resent message carries a later reception time than the ones after it), so a topic's
+        messages keep their order and the merge across topics never holds one back for good.
+        """
+        now = time.time_ns()
+        cut = now - CUT_MARGIN_NS if until_ns is None else int(until_ns)
+        fallback = min(now, cut)
         got: list[tuple[Hashable, list[tuple[int, Any]]]] = []
         for sub, key in self._subs:
             items = self._carry.pop(key, [])
-            if items and items[0][0] > cut + CLOCK_STEP_NS:  # the clock stepped back since
-                items = [(cut, m) for _, m in items]
+            last = self._last.get(key, 0)
+            if last > now + CLOCK_STEP_NS:  # the system clock stepped back: restart from now
+                last = 0
+                items = [(fallback, m) for _, m in items]
             if not items or items[-1][0] <= cut:
                 with sub.handle:
-                    while len(items) < self.max_per_topic:
-                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    for _ in range(self.max_per_topic - len(items)):
+                        try:
+                            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                        except Exception as exc:  # noqa: BLE001 - one bad message must not stop the rest
+                            if self.on_error is not None:
+                                self.on_error(key, exc)
+                            continue
                         if taken is None:
                             break
                         msg, info = taken
-                        # an rmw without reception stamps, or a stamp more than a second
-                        # ahead (the system clock stepped back): in the order taken, at the cut
                         received = int(info.get("received_timestamp") or 0)
-                        if received <= 0 or received > cut + CLOCK_STEP_NS:
-                            received = cut
+                        if received <= 0 or received > now + CLOCK_STEP_NS:
+                            received = fallback  # no reception stamp (or the clock stepped): now
+                        received = max(received, last, items[-1][0] if items else 0)
                         items.append((received, msg))
                         if received > cut:
                             break
+            if items:
+                self._last[key] = items[-1][0]
             if len(items) >= self.max_per_topic:
                 cut = min(cut, items[-1][0])  # the rest of this topic is not taken yet
             got.append((key, items))
@@ -80,5 +109,5 @@ class BatchTaker:
             out += [(r, order, key, msg) for r, msg in items[:k]]
             if k < len(items):
                 self._carry[key] = items[k:]
-        out.sort(key=lambda e: (e[0], e[1]))
+        out.sort(key=lambda e: (e[0], e[1]))  # stable: a topic's equal stamps keep their order
         return [(r, key, msg) for r, _, key, msg in out]
