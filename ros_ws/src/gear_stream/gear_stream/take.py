@@ -2,7 +2,7 @@
 handed on in the order they arrived.
 
 At 300 messages per second per gearbox, waking an executor for every message was most of a
-subscriber's CPU (gear-bag record: 3.5-4.6 % of a core against 1.4-1.9 % in batches every 0.1 s;
+subscriber's CPU (gear-bag record: 3.5-4.6 % of a core against 1.4-2.1 % in batches every 0.1 s;
 gear_diag_node: 5.3 % against 3.1-3.5 %). A :class:`BatchTaker` holds subscriptions of a node that
 no executor spins (DDS queues their messages: subscribe KEEP_ALL, ``gear_stream.qos.DAQ_SUBSCRIBER``)
 and a timer calls :meth:`BatchTaker.take`.
