@@ -42,7 +42,7 @@ from gear_stream import qos, topics
 from gear_stream.blocks import ChannelBlock
 from gear_stream.cdr import decode_sample_block
 from gear_stream.codec import time_msg
-from gear_stream.take import BatchTaker
+from gear_stream.take import BatchTaker, subscriptions_node
 
 from gear_diag_node.core import Baseline, Monitor, MonitorConfig, WindowResult, config_from_dict
 from gear_diag_node.core.coalesce import BlockCoalescer
@@ -231,10 +231,8 @@ class GearDiagNode(Node):
         # accelerometer block that completes it
         channels = {"speed": topics.SPEED, "torque": topics.TORQUE, "tacho": topics.TACHO, "accel": topics.ACCEL}
         # The subscriptions' node: never added to an executor; _take() fetches its messages. Topic
-        # names are resolved (namespace, remapping) by this node; global arguments are not applied
-        # to the helper (a global __node remap would give both nodes one name).
-        self._daq_node = Node(f"{self.get_name()}_daq", namespace=self.get_namespace(), context=self.context,
-                              use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
+        # names are resolved (namespace, remapping) by this node.
+        self._daq_node = subscriptions_node(self, "daq")
         self._taker = BatchTaker(MAX_TAKE, on_error=self._on_take_error)
         self._on_message: dict[str, Any] = {}
         self._accel_end: int | None = None  # accelerometer sample index one past the last received
@@ -242,15 +240,13 @@ class GearDiagNode(Node):
         for ch, topic in channels.items():
             name = self.resolve_topic_name(topic)
             if self._p["input_format"] == "float32_multi_array":
-                cb = (lambda m, ch=ch: self._on_array(m, ch))
-                sub = self._daq_node.create_subscription(Float32MultiArray, name, _never_called, qos.DAQ_SUBSCRIBER)
+                self._on_message[ch] = (lambda m, ch=ch: self._on_array(m, ch))
+                self._taker.subscribe(self._daq_node, Float32MultiArray, name, qos.DAQ_SUBSCRIBER, ch)
             else:
                 # raw: the CDR bytes, decoded by gear_stream.cdr (rclpy's conversion into Python
                 # message objects was most of the node's CPU at 300 messages/s)
-                cb = (lambda m, ch=ch: self._on_block_cdr(m, ch))
-                sub = self._daq_node.create_subscription(SampleBlock, name, _never_called, qos.DAQ_SUBSCRIBER, raw=True)
-            self._taker.add(sub, ch)
-            self._on_message[ch] = cb
+                self._on_message[ch] = (lambda m, ch=ch: self._on_block_cdr(m, ch))
+                self._taker.subscribe(self._daq_node, SampleBlock, name, qos.DAQ_SUBSCRIBER, ch, raw=True)
         # steady clock: fetching data must not wait for /clock (use_sim_time)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._take_timer = self.create_timer(TAKE_SLOW_S, self._take, clock=steady)
@@ -541,10 +537,6 @@ class GearDiagNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [s]
         self.pub_diag.publish(arr)
-
-
-def _never_called(_msg: Any) -> None:  # the DAQ node is not spun: GearDiagNode.take() takes
-    raise AssertionError("gear_diag_node's DAQ subscriptions are taken by GearDiagNode.take()")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from gear_bag.recorder import message_class
@@ -78,8 +77,7 @@ class BagPlayer(Node):
         if ack_window < 1:
             raise ValueError(f"ack_window must be >= 1 message per topic, got {ack_window}")
         self.ack_window = int(ack_window)
-        self._qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.ack_window + 20,
-                               reliability=qos_mod.DAQ.reliability, durability=qos_mod.DAQ.durability)
+        self._qos = qos_mod.profile(dict(topics_mod.DAQ_QOS, depth=self.ack_window + 20))
         self._unacked: dict[str, int] = {}
         self._pubs: dict[str, object] = {}
         self._clock_pub = self.create_publisher(Clock, "/clock", qos_mod.profile(topics_mod.CLOCK_QOS)) if clock else None
@@ -162,7 +160,6 @@ class BagPlayer(Node):
                     spin(0.0)
             elif n % 16 == 0:
                 spin(0.0)
-
 
     def _wait_acked(self, topic: str, pub, spin: Callable[[float], None]) -> None:  # noqa: ANN001
         """Wait until every subscriber of ``pub`` acknowledged all (as long as it takes: a slow

@@ -28,7 +28,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from gear_stream import qos as qos_mod
 from gear_stream import topics as topics_mod
 from gear_stream.bag import BagError, BagWriter, deserialize_block, typestore
-from gear_stream.take import BatchTaker
+from gear_stream.take import BatchTaker, subscriptions_node
 
 # Hidden/infrastructure topics that --all leaves out (like `ros2 bag record --all` without --include-hidden-topics,
 # plus the parameter-event and log chatter, which no analysis here reads).
@@ -74,17 +74,14 @@ class BagRecorder(Node):
         **node_kwargs: object,
     ) -> None:
         super().__init__(node_name, **node_kwargs)
-        # the subscriptions' node: never added to an executor, so no dispatch per message
-        # (topics are absolute; no global arguments: a global __node remap would name both nodes alike)
-        self._sink = Node(f"{node_name}_sink", context=self.context, namespace=self.get_namespace(),
-                          use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
+        # the subscriptions' node: never added to an executor, so no dispatch per message (topics are absolute)
+        self._sink = subscriptions_node(self, "sink")
         self.writer = writer
         self.wanted = {t if t.startswith("/") else "/" + t for t in topics}
         self.all_topics = all_topics
         self.counts: dict[str, int] = {}
         self.failed: str | None = None
-        self._subs: dict[str, object] = {}
-        self._types: dict[str, str] = {}
+        self._types: dict[str, str] = {}  # recorded topic -> message type
         self._taker = BatchTaker(MAX_TAKE)
         self._skipped: set[str] = set()
         self._described: set[str] = set()
@@ -119,7 +116,7 @@ class BagRecorder(Node):
         if self.failed:
             return
         for name, types in self.get_topic_names_and_types():
-            if name in self._subs or name in self._skipped or not self._wants(name):
+            if name in self._types or name in self._skipped or not self._wants(name):
                 continue
             msgtype = types[0]
             if msgtype not in typestore().fielddefs:
@@ -137,9 +134,8 @@ class BagRecorder(Node):
             profile, offered = self._subscription_qos(name)
             self.writer.add_topic(name, msgtype, offered)
             self.counts[name] = 0
-            self._subs[name] = self._sink.create_subscription(cls, name, _never_called, profile, raw=True)
+            self._taker.subscribe(self._sink, cls, name, profile, name, raw=True)
             self._types[name] = msgtype
-            self._taker.add(self._subs[name], name)
             self.get_logger().info(f"recording {name} [{msgtype}]")
 
     # -- writing ---------------------------------------------------------------------------------
@@ -224,7 +220,3 @@ class BagRecorder(Node):
     def destroy_node(self) -> None:
         self._sink.destroy_node()
         super().destroy_node()
-
-
-def _never_called(_data: bytes) -> None:  # the sink node is not spun: BagRecorder.take() takes
-    raise AssertionError("the recorder's subscriptions are taken by BagRecorder.take()")

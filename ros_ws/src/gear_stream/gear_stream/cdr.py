@@ -22,10 +22,9 @@ array.array) and converting it in rclpy cost more than sending it.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 
 import numpy as np
-
-from collections.abc import Sequence
 
 from gear_stream.blocks import ChannelBlock
 
@@ -96,7 +95,8 @@ def encode_sample_blocks(samples: np.ndarray, first_sample: int, sample_rate: fl
 
     ``samples`` has shape (messages, samples per message); row ``k`` starts at sample
     ``first_sample + k * samples.shape[1]`` and is stamped ``stamps_ns[k]`` [ns]. The bytes equal
-    rclpy's ``serialize_message`` of the same message (tested); decode with
+    rclpy's ``serialize_message`` of the same message except in the alignment padding, which rclpy
+    leaves uninitialised and this writes as zeros, as rosbags does (tested); decode with
     :func:`decode_sample_block`.
     """
     x = np.asarray(samples)

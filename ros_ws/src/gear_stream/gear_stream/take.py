@@ -27,6 +27,22 @@ CUT_MARGIN_NS = 2_000_000
 CLOCK_STEP_NS = 1_000_000_000
 
 
+def subscriptions_node(owner: Any, suffix: str) -> Any:
+    """A node for a :class:`BatchTaker`'s subscriptions beside the rclpy node ``owner``: same
+    context and namespace, named ``<owner's name>_<suffix>``; never add it to an executor. It takes
+    no global arguments (a global ``__node`` remap would give both nodes one name), so resolve the
+    topic names with ``owner`` (``owner.resolve_topic_name``) or give absolute ones."""
+    from rclpy.node import Node
+
+    return Node(f"{owner.get_name()}_{suffix}", namespace=owner.get_namespace(), context=owner.context,
+                use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
+
+
+def not_dispatched(_msg: Any) -> None:
+    """The callback of a BatchTaker's subscriptions: their node is not spun, so it never runs."""
+    raise AssertionError("a BatchTaker subscription was dispatched: its node must not be added to an executor")
+
+
 class BatchTaker:
     """Takes the queued messages of its subscriptions in arrival order (see the module docstring).
 
@@ -48,14 +64,13 @@ class BatchTaker:
         """Take from ``subscription`` (an rclpy Subscription); its messages come with ``key``."""
         self._subs.append((subscription, key))
 
-    @property
-    def keys(self) -> list[Hashable]:
-        return [k for _, k in self._subs]
-
-    @property
-    def carried(self) -> int:
-        """Messages taken but held back for a later take."""
-        return sum(len(v) for v in self._carry.values())
+    def subscribe(self, node: Any, msg_type: type, topic: str, qos_profile: Any, key: Hashable, *,
+                  raw: bool = False) -> Any:
+        """Create a subscription on ``node`` (one that no executor spins: :func:`subscriptions_node`)
+        and take from it; returns the subscription."""
+        sub = node.create_subscription(msg_type, topic, not_dispatched, qos_profile, raw=raw)
+        self.add(sub, key)
+        return sub
 
     def take(self, until_ns: int | None = None) -> list[tuple[int, Hashable, Any]]:
         """``(reception time [ns, system clock], key, message)`` of what arrived up to the cut,
