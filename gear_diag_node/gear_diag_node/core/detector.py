@@ -17,11 +17,10 @@ Labels: ``eccentricity`` (sideband group abnormal while the impulsive group is n
 """
 from __future__ import annotations
 
-from functools import lru_cache
-
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
