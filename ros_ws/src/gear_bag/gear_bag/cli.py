@@ -174,6 +174,8 @@ def _cmd_play(args: argparse.Namespace, ros_args: list[str]) -> int:
     remap = _parse_remap(args.remap)
     if args.merge_blocks < 1:
         raise BagError(f"--merge-blocks expects a number of blocks >= 1, got {args.merge_blocks}")
+    if args.ack_window is not None and args.ack_window < 1:
+        raise BagError(f"--ack-window expects a number of messages >= 1, got {args.ack_window}")
     src = Path(args.input)
     if src.suffix.lower() in RECORDING_SUFFIXES:
         recording = _recording_source(args)
@@ -192,8 +194,6 @@ def _cmd_play(args: argparse.Namespace, ros_args: list[str]) -> int:
         # Acknowledgement-paced playback needs prompt acks: Fast DDS' default heartbeat is 3 s.
         os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FAST_ACKS_PROFILE))
     rclpy.init(args=ros_args)
-    if args.ack_window is not None and args.ack_window < 1:
-        raise BagError(f"--ack-window expects a number of messages >= 1, got {args.ack_window}")
     player = BagPlayer(source, rate=args.rate, loop=args.loop, clock=args.clock is not None,
                        clock_hz=args.clock or 100.0, remap=remap, wait_for_subscribers_s=args.wait_for_subscribers,
                        ack_window=args.ack_window or ACK_WINDOW)
